@@ -1,0 +1,77 @@
+"""The ``umsnn-mj`` command line: argument parsing only; each command calls one function.
+
+Errors a user can fix (:class:`umsnn_mj.errors.UmsnnError`) become one line on
+stderr and a non-zero exit code (the error's ``exit_code``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from umsnn_mj.errors import UmsnnError
+
+PLANT_NAMES = ("manipulator", "vibro-cart")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that prints a one-line error (usage stays available with --help)."""
+
+    def error(self, message: str) -> None:  # pragma: no cover - exercised through main()
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _plant_arg(p: argparse.ArgumentParser, *, default=None, nargs=None) -> None:
+    kw = dict(choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}")
+    if nargs:
+        kw["nargs"] = nargs
+    if default is not None:
+        kw["default"] = default
+    p.add_argument("plant", **kw)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="umsnn-mj", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+
+    p = sub.add_parser("crosscheck", help="check that MuJoCo and the paper's equations agree")
+    _plant_arg(p, nargs="*")
+    p.add_argument("--json", metavar="PATH", help="also write the figures as JSON to PATH")
+    p.add_argument("--states", type=int, default=200, help="random states per comparison (>= 100)")
+    p.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        from umsnn_mj import __version__
+
+        print(__version__)
+        return 0
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return _dispatch(args)
+    except UmsnnError as exc:
+        print(f"umsnn-mj {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"umsnn-mj {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    if args.command == "crosscheck":
+        from umsnn_mj.crosscheck import crosscheck_cli
+
+        return crosscheck_cli(plants=args.plant or list(PLANT_NAMES), json_path=args.json,
+                              n_states=args.states, seed=args.seed)
+    raise AssertionError(args.command)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,222 @@
+"""The pendulum-driven (vibro-driven) cart of Sec. 4.2: parameters, analytic model, MJCF loader.
+
+q = [theta, x]: theta (driven, collocated) is the pendulum angle from the upward
+vertical, x (passive, non-collocated) the cart position. Eq (52):
+
+    D(q) qdd + C(q, qd) qd + K q + G(q) + F + tau_d = [tau, 0]
+
+    D = [[m l^2, -m l cos(theta)], [-m l cos(theta), M + m]]
+    C = [[0, 0], [m l sin(theta) theta_dot, 0]]
+    K = diag(k, 0),  G = [-m g l sin(theta), 0],  F = [c theta_dot, f]
+
+Choices where the paper is ambiguous (also in the README):
+  * The cart friction f. The paper gives "mu = 0.01 N/ms" (a viscous unit) but
+    the cart moves by stick-slip, which needs dry friction. Default: Coulomb
+    friction with coefficient mu = 0.01 through real floor contact in MuJoCo
+    (normal force N(t) varies with the pendulum's motion). ``friction_model=
+    "coulomb"`` selects the variant MJCF with a constant Coulomb force
+    mu (M + m) g, which the analytic model here reproduces exactly. A viscous
+    cart friction ``fv_cart`` (N s/m, default 0) is available as well.
+  * k and c are not given: default 0 (hinge stiffness and damping in MJCF).
+  * The disturbance enters eq (52) on the left-hand side: MuJoCo receives
+    ``qfrc_applied = -tau_d(t)``, tau_d = [a1 sin(w t), a2 sin(w t)].
+  * The paper gives no alpha for the cart. We take alpha_c = [m l^2, m l, k, c]
+    and Y_c = [rho_dot_th, -cos(theta) rho_dot_x - g sin(theta), theta, theta_dot],
+    so that Y_c alpha_c = [D rho_dot + C rho + G + K q + c theta_dot]_1 (eq 22).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from umsnn_mj.errors import ConfigError
+
+FrictionModel = Literal["contact", "coulomb"]
+FRICTION_MODELS = ("contact", "coulomb")
+
+MJCF_FILES = {"contact": "vibro_cart.xml", "coulomb": "vibro_cart_coulomb.xml"}
+JOINTS = ("pendulum", "cart_x")  # collocated first, then non-collocated
+ACTUATOR = "pendulum"
+
+
+@dataclass(frozen=True)
+class VibroCartParams:
+    """Physical parameters of the vibro-driven cart (paper, Sec. 4.2). SI units."""
+
+    M: float = 0.5  # kg, cart mass
+    m: float = 0.138  # kg, pendulum bob (point mass)
+    l: float = 0.3  # m, rod length
+    g: float = 9.81  # m/s^2
+    mu: float = 0.01  # 1, Coulomb friction coefficient cart/floor
+    k: float = 0.0  # N m/rad, hinge stiffness (not in the paper)
+    c: float = 0.0  # N m s/rad, hinge damping (not in the paper)
+    fv_cart: float = 0.0  # N s/m, viscous cart friction (not in the paper)
+    friction_model: FrictionModel = "contact"  # "contact": floor contact; "coulomb": constant force
+    a1: float = 0.2  # N m, matched disturbance amplitude (pendulum)
+    a2: float = 0.2  # N, mismatched disturbance amplitude (cart)
+    dist_freq: float = 1.0  # rad/s
+
+    def __post_init__(self) -> None:
+        for name in ("M", "m", "l", "g"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"vibro-cart.{name} = {v!r}: must be a finite number > 0")
+        for name in ("mu", "k", "c", "fv_cart"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"vibro-cart.{name} = {v!r}: must be a finite number >= 0")
+        for name in ("a1", "a2", "dist_freq"):
+            if not np.isfinite(getattr(self, name)):
+                raise ConfigError(f"vibro-cart.{name} must be finite")
+        if self.friction_model not in FRICTION_MODELS:
+            raise ConfigError(
+                f"vibro-cart.friction_model = {self.friction_model!r}: "
+                f"allowed {', '.join(FRICTION_MODELS)}"
+            )
+
+    @property
+    def coulomb_force(self) -> float:
+        """The constant Coulomb force of the ``coulomb`` variant: mu (M + m) g, in N."""
+        return self.mu * (self.M + self.m) * self.g
+
+    def alpha(self) -> np.ndarray:
+        """Our collocated parameter vector alpha_c = [m l^2, m l, k, c]."""
+        return np.array([self.m * self.l**2, self.m * self.l, self.k, self.c])
+
+
+def mass_matrix(q, p: VibroCartParams) -> np.ndarray:
+    """D(q) of eq (52)."""
+    off = -p.m * p.l * np.cos(q[0])
+    return np.array([[p.m * p.l**2, off], [off, p.M + p.m]])
+
+
+def coriolis_matrix(q, qd, p: VibroCartParams) -> np.ndarray:
+    """C(q, qd) of eq (52)."""
+    return np.array([[0.0, 0.0], [p.m * p.l * np.sin(q[0]) * qd[0], 0.0]])
+
+
+def gravity(q, p: VibroCartParams) -> np.ndarray:
+    """G(q) of eq (52), theta from the upward vertical."""
+    return np.array([-p.m * p.g * p.l * np.sin(q[0]), 0.0])
+
+
+def stiffness(q, p: VibroCartParams) -> np.ndarray:
+    """K q of eq (52)."""
+    return np.array([p.k * q[0], 0.0])
+
+
+def bias(q, qd, p: VibroCartParams) -> np.ndarray:
+    """C(q, qd) qd + G(q): what MuJoCo calls qfrc_bias (stiffness is passive force there)."""
+    return coriolis_matrix(q, qd, p) @ np.asarray(qd, dtype=float) + gravity(q, p)
+
+
+def friction(qd, p: VibroCartParams, *, coulomb: bool = True) -> np.ndarray:
+    """F of eq (52): [c theta_dot, fv_cart x_dot + mu (M + m) g sgn(x_dot)].
+
+    The Coulomb part uses the static normal force (the ``coulomb`` variant);
+    the contact model's mu N(t) with stiction is in :func:`stick_slip_rhs`.
+    """
+    f = p.fv_cart * qd[1] + (p.coulomb_force * np.sign(qd[1]) if coulomb else 0.0)
+    return np.array([p.c * qd[0], f])
+
+
+def disturbance(t: float, p: VibroCartParams) -> np.ndarray:
+    """tau_d(t) = [a1 sin(w t), a2 sin(w t)]: matched (pendulum), mismatched (cart)."""
+    s = np.sin(p.dist_freq * t)
+    return np.array([p.a1 * s, p.a2 * s])
+
+
+def forward_dynamics(
+    q, qd, tau: float, t: float, p: VibroCartParams, *, with_friction=True, with_disturbance=True
+) -> np.ndarray:
+    """qdd from eq (52) with tau on the pendulum and the constant-force Coulomb friction."""
+    rhs = np.array([tau, 0.0]) - bias(q, qd, p) - stiffness(q, p)
+    if with_friction:
+        rhs -= friction(qd, p)
+    if with_disturbance:
+        rhs -= disturbance(t, p)
+    return np.linalg.solve(mass_matrix(q, p), rhs)
+
+
+def normal_force(theta, theta_dot, theta_ddot, p: VibroCartParams) -> float:
+    """Floor normal force on the cart: (M + m) g plus the bob's vertical inertial force.
+
+    The bob sits at height l cos(theta) above the hinge, so
+    N = (M + m) g - m l (sin(theta) theta_ddot + cos(theta) theta_dot^2).
+    """
+    return (p.M + p.m) * p.g - p.m * p.l * (
+        np.sin(theta) * theta_ddot + np.cos(theta) * theta_dot**2
+    )
+
+
+def drive_force(theta, theta_dot, theta_ddot, p: VibroCartParams) -> float:
+    """Horizontal force the moving pendulum exerts on the cart (cart row of eq 52, moved right).
+
+    (M + m) x_ddot = P - f - tau_dn with P = m l (cos(theta) theta_ddot - sin(theta) theta_dot^2).
+    """
+    return p.m * p.l * (np.cos(theta) * theta_ddot - np.sin(theta) * theta_dot**2)
+
+
+def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
+    """Collocated regressor Y_c for alpha_c = [m l^2, m l, k, c], shape (4,).
+
+    Y_c @ alpha_c = [D rho_dot + C rho + G]_1 + k theta + c theta_dot.
+    """
+    th = q[0]
+    return np.array([rho_dot[0], -np.cos(th) * rho_dot[1] - g * np.sin(th), th, qd[0]])
+
+
+def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
+    """chi(z) of eq (22): the cart row of D rho_dot + C rho + G + F (true model), shape (1,)."""
+    D = mass_matrix(q, p)
+    C = coriolis_matrix(q, qd, p)
+    return np.array([D[1] @ rho_dot + C[1] @ rho + friction(qd, p)[1]])
+
+
+def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float | None = None,
+               integrator: str | None = None, noslip_iterations: int | None = None,
+               cone: str | None = None):
+    """Compile the MJCF of ``p.friction_model`` with ``p`` applied through MjSpec."""
+    import mujoco
+
+    from umsnn_mj.models import compile_spec, find, integrator_enum, load_spec, model_path
+
+    p = p or VibroCartParams()
+    path = path or model_path(MJCF_FILES[p.friction_model])
+    spec = load_spec(path)
+    cart = find(spec.body, "cart", "body", path)
+    pend = find(spec.body, "pendulum", "body", path)
+    hinge = find(spec.joint, "pendulum", "joint", path)
+    slide = find(spec.joint, "cart_x", "joint", path)
+    cart.mass = p.M
+    pend.mass = p.m
+    pend.ipos = [0.0, 0.0, p.l]
+    hinge.stiffness = [p.k, 0.0, 0.0]
+    hinge.damping = [p.c, 0.0, 0.0]
+    slide.damping = [p.fv_cart, 0.0, 0.0]
+    if p.friction_model == "coulomb":
+        slide.frictionloss = p.coulomb_force
+    else:
+        for name in ("cart", "floor"):
+            geom = find(spec.geom, name, "geom", path)
+            geom.friction = [p.mu, geom.friction[1], geom.friction[2]]
+    for name in ("rod",):
+        geom = find(spec.geom, name, "geom", path)
+        geom.fromto = [0.0, 0.0, 0.0, 0.0, 0.0, p.l]
+    find(spec.geom, "bob", "geom", path).pos = [0.0, 0.0, p.l]
+    spec.option.gravity = [0.0, 0.0, -p.g]
+    if timestep is not None:
+        spec.option.timestep = timestep
+    if integrator is not None:
+        spec.option.integrator = integrator_enum(integrator)
+    if noslip_iterations is not None:
+        spec.option.noslip_iterations = int(noslip_iterations)
+    if cone is not None:
+        cones = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+        if cone not in cones:
+            raise ConfigError(f"cone {cone!r}: allowed {', '.join(cones)}")
+        spec.option.cone = cones[cone]
+    return compile_spec(spec, path)
