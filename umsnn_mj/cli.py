@@ -40,6 +40,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON to PATH")
     p.add_argument("--states", type=int, default=200, help="random states per comparison (>= 100)")
     p.add_argument("--seed", type=int, default=0)
+    p = sub.add_parser("run", help="run the adaptive NN controller in closed loop, log every step")
+    _plant_arg(p)
+    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field, e.g. controller.K1=3, params.a2=0, sim.timestep=1e-4")
+    p.add_argument("--duration", type=float, help="simulated seconds (sim.duration)")
+    p.add_argument("--seed", type=int, help="seed (recorded; used by randomised studies)")
+    p.add_argument("--out", help="run directory (default runs/<timestamp>-<plant>-<preset>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
     return parser
 
 
@@ -70,6 +80,12 @@ def _dispatch(args) -> int:
 
         return crosscheck_cli(plants=args.plant or list(PLANT_NAMES), json_path=args.json,
                               n_states=args.states, seed=args.seed)
+    if args.command == "run":
+        from umsnn_mj.sim.run import run_cli
+
+        return run_cli(plant=args.plant, preset=args.preset, overrides=args.overrides,
+                       duration=args.duration, seed=args.seed, out=args.out,
+                       progress=not args.no_progress, video=args.video)
     raise AssertionError(args.command)
 
 

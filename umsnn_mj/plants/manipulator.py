@@ -212,7 +212,7 @@ def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: Manipula
 
 
 def load_model(p: ManipulatorParams | None = None, *, path=None, timestep: float | None = None,
-               integrator: str | None = None):
+               integrator: str | None = None, return_xml: bool = False):
     """Compile the MJCF with ``p`` applied through MjSpec (masses, inertias, friction, gravity)."""
     from umsnn_mj.models import compile_spec, find, integrator_enum, load_spec, model_path
 
@@ -234,5 +234,6 @@ def load_model(p: ManipulatorParams | None = None, *, path=None, timestep: float
         spec.option.timestep = timestep
     if integrator is not None:
         spec.option.integrator = integrator_enum(integrator)
-    return compile_spec(spec, path)
+    model = compile_spec(spec, path)
+    return (model, spec.to_xml()) if return_xml else model
 

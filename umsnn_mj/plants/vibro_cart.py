@@ -178,7 +178,7 @@ def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
 
 def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float | None = None,
                integrator: str | None = None, noslip_iterations: int | None = None,
-               cone: str | None = None):
+               cone: str | None = None, return_xml: bool = False):
     """Compile the MJCF of ``p.friction_model`` with ``p`` applied through MjSpec."""
     import mujoco
 
@@ -219,4 +219,5 @@ def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float |
         if cone not in cones:
             raise ConfigError(f"cone {cone!r}: allowed {', '.join(cones)}")
         spec.option.cone = cones[cone]
-    return compile_spec(spec, path)
+    model = compile_spec(spec, path)
+    return (model, spec.to_xml()) if return_xml else model

@@ -1,0 +1,163 @@
+"""Each term of the adaptive NN law against hand-computed values on small inputs."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from umsnn_mj.control import rbf
+from umsnn_mj.control.adaptive import AdaptiveNNController, ControllerConfig, odd_root
+from umsnn_mj.errors import ConfigError
+from umsnn_mj.plants import manipulator as arm
+from umsnn_mj.plants import vibro_cart as cart
+
+
+def make(**kw):
+    cfg = ControllerConfig(**kw)
+    return AdaptiveNNController(cfg, regressor=arm.regressor_c, n_alpha=5, dt=1e-3,
+                                alpha_nominal=arm.ManipulatorParams().alpha())
+
+
+def test_filtered_errors_eqs_17_19_20():
+    c = make(Lambda=(12.0, 30.0))
+    q, qd = np.array([0.1, -0.2]), np.array([0.5, 1.0])
+    q_d, qdot_d, qddot_d = np.array([0.0, 0.0]), np.array([0.2, 0.1]), np.array([1.0, -1.0])
+    qt, qdt, rho, rhod, delta = c.filtered_errors(q, qd, q_d, qdot_d, qddot_d)
+    # by hand: q~ = [0.1, -0.2]; q~dot = [0.3, 0.9]; rho = [0.2 - 1.2, 0.1 + 6] ; delta = q~dot + L q~
+    np.testing.assert_allclose(qt, [0.1, -0.2])
+    np.testing.assert_allclose(rho, [-1.0, 6.1])
+    np.testing.assert_allclose(rhod, [1.0 - 3.6, -1.0 - 27.0])
+    np.testing.assert_allclose(delta, [0.3 + 1.2, 0.9 - 6.0])
+
+
+def test_xi_eq_40c():
+    c = make(beta_m=20.0, rho=0.5, eta_r=0.2785, n=2)
+    # 20 tanh(2 * 0.2785 * 20 * 0.01 / 0.5) = 20 tanh(0.2228)
+    assert c.xi(0.01) == pytest.approx(20 * np.tanh(0.2228), rel=1e-12)
+    assert make(use_xi=False).xi(0.01) == 0.0
+
+
+def test_tau_n_eq_40b_sgn_and_tanh():
+    c = make(K2=5.0, eta0=0.5, sign="sgn")
+    # -sgn(dc)|dn||eta| - K2 sgn(dc)|dn| = -(1)(0.2)(0.5) - 5 (1)(0.2) = -1.1
+    assert c.tau_n(0.3, -0.2) == pytest.approx(-1.1)
+    assert c.tau_n(-0.3, -0.2) == pytest.approx(1.1)
+    assert c.tau_n(0.0, -0.2) == 0.0
+    t = make(K2=5.0, eta0=0.5, sign="tanh", sign_eps=0.1)
+    assert t.tau_n(0.05, 0.2) == pytest.approx(-np.tanh(0.5) * 1.1)
+    assert make(use_tau_n=False).tau_n(0.3, 0.2) == 0.0
+
+
+def test_eta_eq_40d_real_odd_root():
+    assert odd_root(-32.0, 2) == pytest.approx(-2.0)
+    assert odd_root(32.0, 2) == pytest.approx(2.0)
+    c = make(K3=20.0, eta0=-32.0, n=2)
+    # eta^(1/5) (-K3 dn^2 - |dn| chi_hat) = (-2)(-20 * 0.01 - 0.1 * 0.5) = 0.5
+    assert c.eta_dot(0.1, 0.5, 0.0) == pytest.approx(0.5)
+    # eta = 0 is a fixed point
+    assert make(eta0=0.0).eta_dot(0.1, 0.5, 0.0) == 0.0
+
+
+def test_theorem1_zeta_kappa_eqs_25d_25e_25f():
+    c = make(theorem=1, K3=20.0, eta0=1.0, mu0=0.1, mu_decay=0.0, kappa0=2.0)
+    dn = 0.1
+    zeta = -dn * 2.0 / (0.1 + 0.1)
+    assert c.zeta(dn, 0.0) == pytest.approx(zeta)
+    assert c.kappa_dot(dn, 0.0) == pytest.approx(0.01 / 0.2)
+    # 25d: eta^(1/5) (-K3 dn^2 - |dn| chi_hat + dn zeta), eta = 1
+    assert c.eta_dot(dn, 0.0, 0.0) == pytest.approx(-20 * 0.01 + dn * zeta)
+    c2 = make(theorem=2, K3=20.0, eta0=1.0, kappa0=2.0)
+    assert c2.eta_dot(dn, 0.0, 0.0) == pytest.approx(-20 * 0.01)
+
+
+def test_alpha_laws_25c_and_34():
+    Y = np.array([1.0, 2.0, 0.0, 0.0, -1.0])
+    c1 = make(theorem=1, Gamma=4.0)
+    np.testing.assert_allclose(c1.alpha_hat_dot(Y, 0.5), -4.0 * Y * 0.5)
+    c2 = make(theorem=2, Gamma=4.0, Gamma_p=8.0)
+    c2.state.alpha_hat = np.ones(5)
+    # leakage towards alpha_hat(0) = 0
+    np.testing.assert_allclose(c2.alpha_hat_dot(Y, 0.5), -2.0 * Y - 8.0 * np.ones(5))
+    assert not make(use_alpha_adapt=False).alpha_hat_dot(Y, 0.5).any()
+    cn = make(alpha_hat0="nominal")
+    np.testing.assert_allclose(cn.state.alpha_hat, arm.ManipulatorParams().alpha())
+
+
+def test_regressor_sign_printed_is_negated():
+    q, qd, rho, rhod = [0.3, -0.4], [0.1, 0.2], [0.5, -0.6], [0.7, 0.8]
+    c = make(regressor_sign=-1, g_model=9.81)
+    np.testing.assert_allclose(c.Y_c(q, qd, rho, rhod), -arm.regressor_c(q, qd, rho, rhod, 9.81))
+
+
+def _on_ball(c, W):
+    c.state.W_hat = W
+    return c
+
+
+def test_projection_keeps_weights_in_ball():
+    rng = np.random.default_rng(0)
+    for theorem in (1, 2):
+        c = make(theorem=theorem, W_N=0.5, Upsilon=5.0, projection="proof")
+        for i in range(2000):
+            q = rng.normal(size=2)
+            qd = rng.normal(size=2)
+            c.step(i * 1e-3, q, qd, np.zeros(2), np.zeros(2), np.zeros(2))
+            assert c.state.W_hat @ c.state.W_hat <= 0.5 + 1e-12
+    # the printed labels do not keep it: weights leave the ball
+    c = make(W_N=0.5, Upsilon=5.0, projection="printed")
+    grew = 0.0
+    for i in range(2000):
+        c.step(i * 1e-3, rng.normal(size=2), rng.normal(size=2), np.zeros(2), np.zeros(2), np.zeros(2))
+        grew = max(grew, c.state.W_hat @ c.state.W_hat)
+        if grew > 0.5:
+            break
+    assert grew > 0.5
+
+
+def test_projection_term_labels():
+    W = np.array([1.0, 0.0])
+    phi = np.array([1.0, 0.0])
+    # tr(W^T W) = 1 = W_N, dn W^T phi = 0.5 > 0 (outwards)
+    proof = make(n_nodes=2, W_N=1.0, Upsilon=1.0, theorem=1, projection="proof")
+    proof.state.W_hat = W.copy()
+    # Upsilon phi dn - dn W^T Upsilon phi W / W_N = 0.5 - 0.5 = 0
+    np.testing.assert_allclose(proof.W_hat_dot(phi, 0.5), [0.0, 0.0])
+    printed = make(n_nodes=2, W_N=1.0, Upsilon=1.0, theorem=1, projection="printed")
+    printed.state.W_hat = W.copy()
+    np.testing.assert_allclose(printed.W_hat_dot(phi, 0.5), [0.5, 0.0])
+    # Theorem 2 adds -beta Upsilon |dn| W
+    t2 = make(n_nodes=2, W_N=10.0, Upsilon=1.0, beta=0.1, theorem=2, projection="proof")
+    t2.state.W_hat = W.copy()
+    np.testing.assert_allclose(t2.W_hat_dot(phi, 0.5), [0.5 - 0.05, 0.0])
+
+
+def test_step_sums_tau_c_and_tau_n():
+    c = make(eta0=0.5, alpha_hat0="nominal", g_model=0.0)
+    q, qd = np.array([0.1, -0.1]), np.array([0.0, 0.0])
+    out = c.step(0.0, q, qd, np.array([0.2, 0.0]), np.zeros(2), np.zeros(2))
+    Y = arm.regressor_c(q, qd, out.rho, out.rho_dot, 0.0)
+    tau_c = Y @ arm.ManipulatorParams().alpha() - 2.0 * out.delta[0] - out.xi
+    assert out.tau_c == pytest.approx(tau_c)
+    assert out.tau == pytest.approx(out.tau_c + out.tau_n)
+
+
+def test_rbf_basis_eq_10():
+    C = rbf.diagonal_centres(3, 1.0, dim=2)
+    np.testing.assert_allclose(C, [[-1, -1], [0, 0], [1, 1]])
+    phi = rbf.basis(np.array([0.0, 1.0]), C, 2.0)
+    # ||z - C_i||^2 = 5, 1, 1 ; exp(-d / 8)
+    np.testing.assert_allclose(phi, np.exp(-np.array([5.0, 1.0, 1.0]) / 8.0))
+
+
+def test_cart_regressor_used_with_four_parameters():
+    c = AdaptiveNNController(ControllerConfig(g_model=9.81), regressor=cart.regressor_c, n_alpha=4,
+                             dt=2e-5)
+    out = c.step(0.0, np.array([1.0, 0.0]), np.zeros(2), np.array([1.1, 0.0]), np.zeros(2), np.zeros(2))
+    assert np.isfinite(out.tau) and c.state.alpha_hat.shape == (4,)
+
+
+@pytest.mark.parametrize("kw", [dict(theorem=3), dict(K1=-1.0), dict(sign="sign"),
+                                dict(projection="maybe"), dict(Lambda=(1.0,)), dict(n=0)])
+def test_bad_controller_config(kw):
+    with pytest.raises(ConfigError):
+        ControllerConfig(**kw)

@@ -1,0 +1,226 @@
+"""Run configuration: frozen dataclasses, ``--set key=value`` overrides, JSON round trip.
+
+A run is fixed by its RunConfig (and the seed inside it): same config, same bytes
+of results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from umsnn_mj.control.adaptive import ControllerConfig
+from umsnn_mj.errors import ConfigError
+from umsnn_mj.models import INTEGRATORS
+from umsnn_mj.plants import get_plant
+from umsnn_mj.plants.manipulator import ManipulatorParams
+from umsnn_mj.plants.vibro_cart import VibroCartParams
+from umsnn_mj.sim.reference import CartReferenceConfig, ManipulatorReferenceConfig
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation and safety settings."""
+
+    duration: float = 60.0  # s
+    timestep: float = 1e-3  # s, MuJoCo physics step
+    integrator: str = "rk4"  # euler, rk4, implicit, implicitfast
+    control_every: int = 1  # physics steps per control step (control period = timestep * this)
+    disturbance: bool = True  # apply tau_d(t) through qfrc_applied
+    tau_max: float = 1e4  # N m, |tau| beyond this stops the run as diverged
+    state_max: float = 1e3  # |q| or |qdot| beyond this stops the run as diverged
+    settle_time: float = 4.0  # s, metrics after this window (the paper: "after about 4 s")
+    band: float = 0.05  # rad (or m), settling band for the settling-time metric
+
+    def __post_init__(self) -> None:
+        for name in ("duration", "timestep", "tau_max", "state_max", "band"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"sim.{name} = {v!r}: must be a finite number > 0")
+        if not (np.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ConfigError(f"sim.settle_time = {self.settle_time!r}: must be >= 0")
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"sim.integrator = {self.integrator!r}: allowed {', '.join(INTEGRATORS)}")
+        if not (isinstance(self.control_every, int) and self.control_every >= 1):
+            raise ConfigError(f"sim.control_every = {self.control_every!r}: an integer >= 1")
+
+    @property
+    def control_period(self) -> float:
+        return self.timestep * self.control_every
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that fixes a run."""
+
+    plant: str = "manipulator"
+    preset: str = "default"
+    seed: int = 0
+    params: Any = field(default_factory=ManipulatorParams)  # nominal plant (the designer's model)
+    model_error_pct: dict = field(default_factory=dict)  # field -> % error applied to MuJoCo only
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reference: Any = field(default_factory=ManipulatorReferenceConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    q0: tuple[float, float] = (0.09, -0.09)
+    qd0: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        plant = get_plant(self.plant)
+        if not isinstance(self.params, plant.params_cls):
+            raise ConfigError(f"params must be {plant.params_cls.__name__} for plant {self.plant}")
+        ref_cls = ManipulatorReferenceConfig if self.plant == "manipulator" else CartReferenceConfig
+        if not isinstance(self.reference, ref_cls):
+            raise ConfigError(f"reference must be {ref_cls.__name__} for plant {self.plant}")
+        allowed = {f.name for f in dataclasses.fields(plant.params_cls) if f.type in ("float", float)}
+        for k, v in self.model_error_pct.items():
+            if k not in allowed:
+                raise ConfigError(f"model_error_pct.{k}: unknown; allowed {', '.join(sorted(allowed))}")
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > -100):
+                raise ConfigError(f"model_error_pct.{k} = {v!r}: a finite percentage > -100")
+        for name in ("q0", "qd0"):
+            v = getattr(self, name)
+            if len(v) != 2 or not all(np.isfinite(x) for x in v):
+                raise ConfigError(f"{name} = {v!r}: two finite numbers")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed = {self.seed!r}: a non-negative integer")
+
+    def true_params(self):
+        """The plant MuJoCo simulates: the nominal params with model_error_pct applied."""
+        if not self.model_error_pct:
+            return self.params
+        changes = {k: getattr(self.params, k) * (1 + v / 100.0) for k, v in self.model_error_pct.items()}
+        return dataclasses.replace(self.params, **changes)
+
+    def to_dict(self) -> dict:
+        return _to_jsonable(dataclasses.asdict(self))
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True, indent=2)
+
+
+def _to_jsonable(x):
+    if isinstance(x, dict):
+        return {k: _to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_to_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return x
+
+
+def from_dict(d: dict) -> RunConfig:
+    """Rebuild a RunConfig from :meth:`RunConfig.to_dict` (e.g. a log's metadata)."""
+    plant = d.get("plant", "manipulator")
+    pl = get_plant(plant)
+    ref_cls = ManipulatorReferenceConfig if plant == "manipulator" else CartReferenceConfig
+    kw = dict(d)
+    kw["params"] = _build(pl.params_cls, d.get("params", {}), "params")
+    kw["controller"] = _build(ControllerConfig, d.get("controller", {}), "controller")
+    kw["reference"] = _build(ref_cls, d.get("reference", {}), "reference")
+    kw["sim"] = _build(SimConfig, d.get("sim", {}), "sim")
+    for k in ("q0", "qd0"):
+        if k in kw:
+            kw[k] = tuple(kw[k])
+    unknown = set(kw) - {f.name for f in dataclasses.fields(RunConfig)}
+    if unknown:
+        raise ConfigError(f"unknown config keys {sorted(unknown)}")
+    return RunConfig(**kw)
+
+
+def _build(cls, values: dict, prefix: str):
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    kw = {}
+    for k, v in values.items():
+        if k not in names:
+            raise ConfigError(f"{prefix}.{k}: unknown; allowed {', '.join(sorted(names))}")
+        kw[k] = _coerce(v, hints[k], f"{prefix}.{k}")
+    return cls(**kw)
+
+
+def _coerce(value, hint, key: str):
+    """Convert a parsed value (str from --set, or JSON) to the field's type, or raise ConfigError."""
+    origin = typing.get_origin(hint)
+    if origin is typing.Literal:
+        allowed = typing.get_args(hint)
+        for a in allowed:
+            if str(a) == str(value):
+                return a
+        raise ConfigError(f"{key} = {value!r}: allowed {', '.join(map(str, allowed))}")
+    if origin is tuple:
+        if isinstance(value, str):
+            value = [v for v in value.strip("()[] ").split(",") if v.strip()]
+        args = typing.get_args(hint)
+        if len(value) != len(args):
+            raise ConfigError(f"{key} = {value!r}: needs {len(args)} comma-separated values")
+        return tuple(_coerce(v, a, key) for a, v in zip(args, value))
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        s = str(value).lower()
+        if s in ("1", "true", "yes", "on"):
+            return True
+        if s in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"{key} = {value!r}: a boolean (true/false)")
+    if hint is int:
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} = {value!r}: an integer") from None
+        if not f.is_integer() or isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: an integer")
+        return int(f)
+    if hint is float:
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} = {value!r}: a number") from None
+        if isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: a number")
+        return f
+    if hint is str:
+        return str(value)
+    return value
+
+
+def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
+    """Apply ``key=value`` overrides (``controller.K1=3``, ``params.a2=0``, ``sim.timestep=1e-4``,
+    ``model_error_pct.m2=10``, ``q0=0.1,-0.1``, ``seed=3``). Unknown keys and bad values raise
+    ConfigError naming the key and what is allowed."""
+    items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
+    d = cfg.to_dict()
+    top_hints = typing.get_type_hints(RunConfig)
+    sections = {"params": type(cfg.params), "controller": ControllerConfig,
+                "reference": type(cfg.reference), "sim": SimConfig}
+    for key, raw in items:
+        parts = key.split(".")
+        if parts[0] in sections and len(parts) == 2:
+            cls = sections[parts[0]]
+            hints = typing.get_type_hints(cls)
+            if parts[1] not in hints:
+                names = sorted(f.name for f in dataclasses.fields(cls))
+                raise ConfigError(f"unknown key {key!r}: {parts[0]} has {', '.join(names)}")
+            d[parts[0]][parts[1]] = _to_jsonable(_coerce(raw, hints[parts[1]], key))
+        elif parts[0] == "model_error_pct" and len(parts) == 2:
+            d["model_error_pct"][parts[1]] = _coerce(raw, float, key)
+        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0"):
+            d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
+        else:
+            allowed = "params.*, controller.*, reference.*, sim.*, model_error_pct.*, seed, q0, qd0"
+            raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
+    return from_dict(d)
+
+
+def _split(item: str) -> tuple[str, str]:
+    if "=" not in item:
+        raise ConfigError(f"override {item!r}: expected key=value")
+    k, v = item.split("=", 1)
+    if not k.strip():
+        raise ConfigError(f"override {item!r}: empty key")
+    return k.strip(), v.strip()

@@ -1,0 +1,125 @@
+"""Named configurations. Every deviation from the paper is listed in the preset's docstring.
+
+``paper-literal``: everything as printed; expected to diverge (the runner detects
+and records it). ``default``: a configuration that keeps the full Theorem 2 law
+and tracks. ``theorem1``: the default with Theorem 1's laws.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from umsnn_mj.control.adaptive import ControllerConfig
+from umsnn_mj.errors import ConfigError
+from umsnn_mj.plants.manipulator import ManipulatorParams
+from umsnn_mj.plants.vibro_cart import VibroCartParams
+from umsnn_mj.sim.config import RunConfig, SimConfig
+from umsnn_mj.sim.reference import CartReferenceConfig, ManipulatorReferenceConfig
+
+# Paper, Sec. 4.1 and 4.2.
+ARM_GAINS = dict(Lambda=(12.0, 30.0), K1=2.0, K2=5.0, K3=20.0, Gamma_p=8.0, Gamma=4.0,
+                 beta_m=20.0, rho=0.5, Upsilon=0.005, beta=0.1, eta_r=0.2785)
+CART_GAINS = dict(Lambda=(15.0, 20.0), K1=10.0, K2=20.0, K3=50.0, Gamma_p=10.0, Gamma=6.0,
+                  beta_m=20.0, rho=0.5, Upsilon=0.005, beta=0.1, eta_r=0.2785)
+
+
+def manipulator_paper_literal() -> RunConfig:
+    """Sec. 4.1 as printed: gravity in G (the printed G(q)), sgn(), the printed reference
+    q1d = 0.5 pi (1 + sin 0.1 t) from t = 0 (1.48 rad from q1(0) = 0.09), alpha_hat(0) = 0,
+    the printed Y_c sign, the printed projection labels, RK4 at 1 ms, a1 = a2 = 0.2.
+    Open choices that the print does not fix take the package defaults (eta(0) = 0.5, real
+    odd root, n = 2, RBF layout, W_N = 10). Expected to diverge within tens of ms."""
+    return RunConfig(
+        plant="manipulator", preset="paper-literal",
+        params=ManipulatorParams(gravity="printed"),
+        controller=ControllerConfig(**ARM_GAINS, theorem=2, sign="sgn", g_model=9.81,
+                                    regressor_sign=-1, projection="printed"),
+        reference=ManipulatorReferenceConfig(ramp=0.0),
+        sim=SimConfig(duration=60.0, timestep=1e-3),
+        q0=(0.09, -0.09),
+    )
+
+
+def manipulator_default() -> RunConfig:
+    """The paper's Theorem 2 with its gains, deviating from the print where it must:
+
+    * gravity off: the arm moves in the horizontal plane, as the text says (with the
+      printed G, beta_m = 20 cannot hold the arm: |G1| reaches 58.7 N m);
+    * the printed q1d is blended in from q1(0) over 3 s (quintic), instead of the 1.48 rad
+      step at t = 0 on which the literal law diverges;
+    * sgn() replaced by tanh(x / 0.05) in tau_n (less chattering; sgn stays a flag);
+    * Y_c as derived from eq 22 (the printed one carries a stray overall minus sign);
+    * the projection labels of the proof of Corollary 1, not of eq (40e).
+    q2d follows eq (51) with friction and the disturbance, as printed."""
+    return RunConfig(
+        plant="manipulator", preset="default",
+        params=ManipulatorParams(gravity="horizontal"),
+        controller=ControllerConfig(**ARM_GAINS, theorem=2, sign="tanh", sign_eps=0.05,
+                                    g_model=0.0, projection="proof"),
+        reference=ManipulatorReferenceConfig(ramp=3.0),
+        sim=SimConfig(duration=60.0, timestep=1e-3),
+        q0=(0.09, -0.09),
+    )
+
+
+def manipulator_theorem1() -> RunConfig:
+    """The default with Theorem 1 (eqs 25a-25f, 28): no parameter leakage, zeta/kappa on."""
+    c = manipulator_default()
+    return dataclasses.replace(c, preset="theorem1",
+                               controller=dataclasses.replace(c.controller, theorem=1))
+
+
+def cart_paper_literal() -> RunConfig:
+    """Sec. 4.2 as printed: the paper's cart gains, sgn(), a1 = a2 = 0.2 (the mismatched 0.2 N
+    exceeds the friction limit mu (M + m) g = 0.063 N), RK4 at 1 ms, 6.6 s. theta_d is ours
+    (the paper shows it only in a figure). Expected to diverge: the loop is too stiff for 1 ms."""
+    return RunConfig(
+        plant="vibro-cart", preset="paper-literal",
+        params=VibroCartParams(),
+        controller=ControllerConfig(**CART_GAINS, theorem=2, sign="sgn", g_model=9.81,
+                                    projection="printed"),
+        reference=CartReferenceConfig(),
+        sim=SimConfig(duration=6.6, timestep=1e-3, settle_time=1.0, band=0.02),
+        q0=(np.pi / 3, 0.0), qd0=(0.0, 0.0),
+    )
+
+
+def cart_default() -> RunConfig:
+    """The paper's cart gains with Theorem 2, deviating where the print must:
+
+    * physics and control step 2e-5 s (the paper's gains make the loop too stiff for 1 ms);
+    * no cart disturbance (a2 = 0): 0.2 N exceeds the friction limit 0.063 N and pushes the
+      cart backwards by metres whatever the pendulum does; a1 = 0.2 on the pendulum stays;
+    * sgn() replaced by tanh(x / 0.05); the proof's projection labels;
+    * theta_d is our asymmetric stroke (slow 2.2 s, fast 0.5 s, +-0.5 rad about pi/3),
+      x_d from the cart row with the nominal Coulomb friction."""
+    return RunConfig(
+        plant="vibro-cart", preset="default",
+        params=VibroCartParams(a2=0.0),
+        controller=ControllerConfig(**CART_GAINS, theorem=2, sign="tanh", sign_eps=0.05,
+                                    g_model=9.81, projection="proof"),
+        reference=CartReferenceConfig(),
+        sim=SimConfig(duration=6.6, timestep=2e-5, settle_time=1.0, band=0.02),
+        q0=(np.pi / 3, 0.0), qd0=(0.0, 0.0),
+    )
+
+
+PRESETS = {
+    "manipulator": {"default": manipulator_default, "paper-literal": manipulator_paper_literal,
+                    "theorem1": manipulator_theorem1},
+    "vibro-cart": {"default": cart_default, "paper-literal": cart_paper_literal},
+}
+
+
+def get_preset(plant: str, name: str = "default") -> RunConfig:
+    from umsnn_mj.plants import get_plant
+
+    get_plant(plant)
+    try:
+        return PRESETS[plant][name]()
+    except KeyError:
+        raise ConfigError(
+            f"unknown preset {name!r} for {plant}: allowed {', '.join(PRESETS[plant])}"
+        ) from None

@@ -1,0 +1,175 @@
+"""The closed loop: the runner alone owns MjData and steps it.
+
+Each control step: read q, qdot from qpos/qvel; the controller computes tau from
+them, the time and the reference; tau goes to the single actuator's ctrl; the
+disturbance tau_d(t) goes to qfrc_applied (as -tau_d, since the paper puts it on
+the left of eq 50/52: matched on the driven joint, mismatched on the passive one);
+then ``control_every`` physics steps. Divergence (non-finite or out-of-bounds
+state or torque, or MuJoCo's bad-qacc reset) stops the run cleanly; what was
+recorded up to then stays valid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from umsnn_mj.control.adaptive import AdaptiveNNController
+from umsnn_mj.log.schema import TOPICS
+from umsnn_mj.plants import get_plant
+from umsnn_mj.sim.config import RunConfig
+from umsnn_mj.sim.reference import cart_reference, manipulator_reference
+
+CHUNK = 10_000  # control steps handed to the log sink at a time
+
+
+@dataclass
+class Rollout:
+    """What a run recorded: arrays per topic/field (as in the log), and how it ended."""
+
+    config: RunConfig
+    topics: dict[str, dict[str, np.ndarray]]
+    n_steps: int
+    diverged: bool = False
+    reason: str = ""
+    t_diverged: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.topics["/state"]["t"]
+
+
+def build_reference(cfg: RunConfig, t: np.ndarray):
+    if cfg.plant == "manipulator":
+        return manipulator_reference(t, cfg.q0, cfg.reference, cfg.params)
+    return cart_reference(t, cfg.q0, cfg.reference, cfg.params)
+
+
+def build_model(cfg: RunConfig, *, return_xml: bool = False):
+    plant = get_plant(cfg.plant)
+    return plant.load_model(cfg.true_params(), timestep=cfg.sim.timestep,
+                            integrator=cfg.sim.integrator, return_xml=return_xml)
+
+
+def build_controller(cfg: RunConfig) -> AdaptiveNNController:
+    plant = get_plant(cfg.plant)
+    return AdaptiveNNController(cfg.controller, regressor=plant.module.regressor_c,
+                                n_alpha=len(cfg.params.alpha()), dt=cfg.sim.control_period,
+                                alpha_nominal=cfg.params.alpha())
+
+
+def _alloc(n: int, n_alpha: int) -> dict[str, dict[str, np.ndarray]]:
+    out = {}
+    for topic, fields in TOPICS.items():
+        d = {"t": np.zeros(n)}
+        for name, size in fields.items():
+            k = n_alpha if size == "alpha" else size
+            d[name] = np.zeros(n) if k == 1 else np.zeros((n, k))
+        out[topic] = d
+    return out
+
+
+def _slice(topics, a: int, b: int):
+    return {tp: {k: v[a:b] for k, v in d.items()} for tp, d in topics.items()}
+
+
+def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None) -> Rollout:
+    """Run the closed loop for ``cfg``. ``sink(chunk)`` receives recorded steps in chunks
+    (dict topic -> field -> array), e.g. a log writer; ``model`` overrides the compiled model."""
+    plant = get_plant(cfg.plant)
+    true = cfg.true_params()
+    model = model if model is not None else build_model(cfg)
+    data = mujoco.MjData(model)
+    qadr, vadr = plant.addresses(model)
+    act = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator)
+    data.qpos[qadr] = cfg.q0
+    data.qvel[vadr] = cfg.qd0
+    mujoco.mj_forward(model, data)
+
+    sim = cfg.sim
+    dt_c = sim.control_period
+    n = int(round(sim.duration / dt_c))
+    t_grid = np.arange(n + 1) * dt_c
+    ref = build_reference(cfg, t_grid)
+    ctrl = build_controller(cfg)
+    n_alpha = ctrl.n_alpha
+    rec = _alloc(n, n_alpha)
+    S, R, E, C, A, NN, DI = (rec[k] for k in ("/state", "/reference", "/errors", "/control",
+                                               "/adaptation", "/nn", "/disturbance"))
+    chi_fn = plant.module.chi
+    dist_fn = plant.module.disturbance
+    bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, unit="step", desc=f"{cfg.plant}/{cfg.preset}", mininterval=0.5,
+                   dynamic_ncols=True)
+    diverged, reason, t_div = False, "", None
+    flushed = 0
+    k = 0
+    try:
+        for k in range(n):
+            t = k * dt_c
+            q = data.qpos[qadr].copy()
+            qd = data.qvel[vadr].copy()
+            q_d, qdot_d, qddot_d = ref.q_d[k], ref.qdot_d[k], ref.qddot_d[k]
+            out = ctrl.step(t, q, qd, q_d, qdot_d, qddot_d)
+            tau_d = dist_fn(t, true) if sim.disturbance else np.zeros(2)
+            st = ctrl.state
+            for d in rec.values():
+                d["t"][k] = t
+            S["q"][k], S["qdot"][k] = q, qd
+            R["q_d"][k], R["qdot_d"][k], R["qddot_d"][k] = q_d, qdot_d, qddot_d
+            E["q_tilde"][k], E["qdot_tilde"][k], E["delta"][k] = out.q_tilde, out.qdot_tilde, out.delta
+            C["tau"][k], C["tau_c"][k], C["tau_n"][k], C["xi"][k] = out.tau, out.tau_c, out.tau_n, out.xi
+            A["alpha_hat"][k], A["w_hat_norm"][k] = st.alpha_hat, np.sqrt(st.W_hat @ st.W_hat)
+            A["eta"][k], A["kappa"][k] = st.eta, st.kappa
+            NN["chi"][k] = chi_fn(q, qd, out.rho, out.rho_dot, true)[0]
+            NN["chi_hat"][k] = out.chi_hat
+            DI["matched"][k], DI["mismatched"][k] = tau_d
+            if not np.isfinite(out.tau):
+                diverged, reason = True, f"non-finite torque at t = {t:.4f} s"
+            elif abs(out.tau) > sim.tau_max:
+                diverged, reason = True, (f"|tau| = {abs(out.tau):.3g} N m exceeded sim.tau_max = "
+                                          f"{sim.tau_max:g} at t = {t:.4f} s")
+            if diverged:
+                t_div = t
+                k += 1
+                break
+            data.ctrl[act] = out.tau
+            data.qfrc_applied[vadr] = -tau_d
+            for _ in range(sim.control_every):
+                mujoco.mj_step(model, data)
+            if data.warning[bad_qacc].number > 0:
+                diverged, reason = True, f"MuJoCo reported a bad acceleration (qacc) at t = {t:.4f} s"
+            elif not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+                diverged, reason = True, f"non-finite state at t = {t + dt_c:.4f} s"
+            elif max(np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max:
+                diverged, reason = True, (f"state beyond sim.state_max = {sim.state_max:g} at "
+                                          f"t = {t + dt_c:.4f} s")
+            if diverged:
+                t_div = t + dt_c
+                k += 1
+                break
+            if bar is not None and (k + 1) % 2000 == 0:
+                bar.update(2000)
+            if sink is not None and k + 1 - flushed >= CHUNK:
+                sink(_slice(rec, flushed, k + 1))
+                flushed = k + 1
+        else:
+            k = n
+    finally:
+        if bar is not None:
+            bar.update(k - bar.n)
+            bar.close()
+    n_done = k
+    topics = _slice(rec, 0, n_done)
+    if sink is not None and n_done > flushed:
+        sink(_slice(rec, flushed, n_done))
+    return Rollout(config=cfg, topics=topics, n_steps=n_done, diverged=diverged, reason=reason,
+                   t_diverged=t_div)
