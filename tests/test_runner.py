@@ -1,0 +1,128 @@
+"""The closed loop: presets, divergence detection, determinism, overrides, dm_control path."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from umsnn_mj.envs import ControllerPolicy, make_env
+from umsnn_mj.errors import ConfigError
+from umsnn_mj.sim.config import RunConfig, SimConfig, apply_overrides, from_dict
+from umsnn_mj.sim.presets import get_preset
+from umsnn_mj.sim.run import rollout_metrics
+from umsnn_mj.sim.runner import simulate
+
+
+def short(plant, preset="default", *extra, duration=1.0):
+    return apply_overrides(get_preset(plant, preset), [f"sim.duration={duration}", *extra])
+
+
+def test_manipulator_default_tracks_60s():
+    """The Done-when of issue 3: 60 s, default preset, errors small after the start."""
+    r = simulate(get_preset("manipulator"))
+    m = rollout_metrics(r)
+    assert not r.diverged
+    assert m["max_q1"] < 0.01  # rad after 4 s; measured 4e-4
+    assert m["max_q2"] < 0.1  # rad after 4 s; measured 0.05 (q2 is only steered by its zero dynamics)
+    assert -20 < m["tau_min"] and m["tau_max"] < 50  # the paper's torque envelope
+
+
+def test_cart_default_moves_forward():
+    r = simulate(get_preset("vibro-cart"))
+    m = rollout_metrics(r)
+    assert not r.diverged
+    assert m["cart_displacement"] > 0.03  # m in 6.6 s; measured 4.3 cm
+    assert m["max_theta"] < 0.01  # rad after 1 s; measured 8e-5
+
+
+@pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
+def test_paper_literal_diverges_early_and_says_why(plant):
+    r = simulate(get_preset(plant, "paper-literal"))
+    assert r.diverged
+    assert r.t_diverged < 0.1  # s: the literal law blows up within milliseconds
+    assert "tau" in r.reason or "state" in r.reason or "acceleration" in r.reason
+    # what was recorded before the stop is finite
+    assert np.all(np.isfinite(r.topics["/state"]["q"]))
+    assert r.n_steps == len(r.topics["/control"]["tau"]) >= 1
+
+
+@pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
+def test_same_config_same_results(plant):
+    cfg = short(plant, duration=0.3)
+    a, b = simulate(cfg), simulate(cfg)
+    for topic in a.topics:
+        for k in a.topics[topic]:
+            np.testing.assert_array_equal(a.topics[topic][k], b.topics[topic][k])
+
+
+def test_control_period_is_integer_steps():
+    cfg = short("manipulator", "default", "sim.control_every=2", "sim.timestep=5e-4", duration=0.2)
+    r = simulate(cfg)
+    assert r.n_steps == 200
+    np.testing.assert_allclose(np.diff(r.t), 1e-3)
+    with pytest.raises(ConfigError):
+        apply_overrides(cfg, ["sim.control_every=1.5"])
+
+
+def test_state_bound_stops_run():
+    cfg = short("manipulator", "default", "sim.tau_max=1.0", duration=2.0)
+    r = simulate(cfg)
+    assert r.diverged and "tau_max" in r.reason
+
+
+def test_model_error_changes_plant_not_controller():
+    base = short("manipulator", duration=0.5)
+    err = apply_overrides(base, ["model_error_pct.m2=20"])
+    assert err.true_params().m2 == pytest.approx(2.4) and err.params.m2 == 2.0
+    a, b = simulate(base), simulate(err)
+    np.testing.assert_array_equal(a.topics["/reference"]["q_d"], b.topics["/reference"]["q_d"])
+    assert np.abs(a.topics["/state"]["q"] - b.topics["/state"]["q"]).max() > 0
+
+
+@pytest.mark.parametrize("bad,needle", [
+    (["controller.K9=1"], "controller has"),
+    (["controller.K1=abc"], "a number"),
+    (["controller.sign=sign"], "allowed sgn, tanh"),
+    (["sim.integrator=leapfrog"], "allowed euler"),
+    (["params.m1=-2"], "m1"),
+    (["nonsense=1"], "allowed params"),
+    (["controller.K1"], "key=value"),
+    (["model_error_pct.gravity=3"], "model_error_pct.gravity"),
+])
+def test_bad_overrides_name_the_key(bad, needle):
+    with pytest.raises(ConfigError) as e:
+        apply_overrides(get_preset("manipulator"), bad)
+    assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+def test_config_round_trip():
+    cfg = apply_overrides(get_preset("vibro-cart"), ["controller.theorem=1", "q0=1.0,0.1",
+                                                      "controller.Lambda=3,4"])
+    assert from_dict(cfg.to_dict()) == cfg
+    assert cfg.controller.Lambda == (3.0, 4.0) and cfg.q0 == (1.0, 0.1)
+
+
+def test_unknown_preset():
+    with pytest.raises(ConfigError, match="allowed default"):
+        get_preset("manipulator", "nope")
+
+
+@pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
+def test_dm_control_path_matches_runner(plant):
+    cfg = short(plant, duration=0.2)
+    env, policy = make_env(cfg), ControllerPolicy(cfg)
+    ts = env.reset()
+    qs = [ts.observation["q"]]
+    while not ts.last():
+        ts = env.step(policy(ts))
+        qs.append(ts.observation["q"])
+    r = simulate(cfg)
+    q = r.topics["/state"]["q"]
+    np.testing.assert_array_equal(np.array(qs)[: len(q)], q)
+    np.testing.assert_array_equal(np.array(policy.outputs[: len(q)]), r.topics["/control"]["tau"])
+
+
+def test_theorem1_preset_runs():
+    r = simulate(short("manipulator", "theorem1", duration=2.0))
+    assert not r.diverged
+    assert np.any(r.topics["/adaptation"]["kappa"] > 0)  # kappa adapts only under Theorem 1
