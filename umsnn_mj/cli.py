@@ -50,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="run directory (default runs/<timestamp>-<plant>-<preset>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
+    p = sub.add_parser("bench", help="closed loop with logging vs bare mj_step, per plant")
+    p.add_argument("--steps", type=int, default=20_000, help="physics steps per measurement")
     return parser
 
 
@@ -86,6 +88,10 @@ def _dispatch(args) -> int:
         return run_cli(plant=args.plant, preset=args.preset, overrides=args.overrides,
                        duration=args.duration, seed=args.seed, out=args.out,
                        progress=not args.no_progress, video=args.video)
+    if args.command == "bench":
+        from umsnn_mj.bench import bench_cli
+
+        return bench_cli(steps=args.steps)
     raise AssertionError(args.command)
 
 

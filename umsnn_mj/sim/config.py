@@ -118,7 +118,7 @@ def from_dict(d: dict) -> RunConfig:
     plant = d.get("plant", "manipulator")
     pl = get_plant(plant)
     ref_cls = ManipulatorReferenceConfig if plant == "manipulator" else CartReferenceConfig
-    kw = dict(d)
+    kw = {k: v for k, v in d.items() if k != "versions"}  # a log's metadata also holds versions
     kw["params"] = _build(pl.params_cls, d.get("params", {}), "params")
     kw["controller"] = _build(ControllerConfig, d.get("controller", {}), "controller")
     kw["reference"] = _build(ref_cls, d.get("reference", {}), "reference")

@@ -43,6 +43,16 @@ def rollout_metrics(r: Rollout) -> dict:
                            diverged=r.diverged, t_diverged=r.t_diverged, duration=s.duration)
 
 
+def log_sink(writer):
+    """A runner sink that hands recorded chunks to a LogWriter (t goes separately)."""
+
+    def sink(chunk):
+        writer.write_steps(chunk["/state"]["t"],
+                           {tp: {k: v for k, v in d.items() if k != "t"} for tp, d in chunk.items()})
+
+    return sink
+
+
 def default_run_dir(cfg: RunConfig, root: str | Path = "runs") -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path(root) / f"{stamp}-{cfg.plant}-{cfg.preset}"
@@ -68,14 +78,14 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
     partial.mkdir(parents=True)
     model, xml = build_model(cfg, return_xml=True)
     config = cfg.to_dict()
-    meta = {"config": config, "versions": versions()}
+    meta = {**config, "versions": versions()}  # flat: RunLog.config["plant"], ["preset"], ...
     _write_json(partial / "config.json", config)
     if log:
         n_alpha = len(cfg.params.alpha())
         with LogWriter(str(partial / "log.mcap"), n_alpha=n_alpha, config=meta,
                        attachments={f"{cfg.plant}.xml": xml.encode()}) as writer:
             rollout = simulate(cfg, progress=progress, model=model,
-                               sink=lambda chunk: writer.write_steps(chunk["/state"]["t"], chunk))
+                               sink=log_sink(writer))
             metrics = rollout_metrics(rollout)
             writer.finish({"diverged": rollout.diverged, "reason": rollout.reason,
                            "t_diverged": rollout.t_diverged, "n_steps": rollout.n_steps})
