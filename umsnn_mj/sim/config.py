@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from umsnn_mj.control.adaptive import ControllerConfig
+from umsnn_mj.control.baselines import LAWS, BaselineConfig
 from umsnn_mj.errors import ConfigError
 from umsnn_mj.models import INTEGRATORS
 from umsnn_mj.plants import get_plant
@@ -63,7 +64,9 @@ class RunConfig:
     seed: int = 0
     params: Any = field(default_factory=ManipulatorParams)  # nominal plant (the designer's model)
     model_error_pct: dict = field(default_factory=dict)  # field -> % error applied to MuJoCo only
+    law: str = "adaptive-nn"  # adaptive-nn (the paper's), pd, computed-torque (baselines)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
     reference: Any = field(default_factory=ManipulatorReferenceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     q0: tuple[float, float] = (0.09, -0.09)
@@ -71,6 +74,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         plant = get_plant(self.plant)
+        if self.law not in LAWS:
+            raise ConfigError(f"law = {self.law!r}: allowed {', '.join(LAWS)}")
         if not isinstance(self.params, plant.params_cls):
             raise ConfigError(f"params must be {plant.params_cls.__name__} for plant {self.plant}")
         ref_cls = ManipulatorReferenceConfig if self.plant == "manipulator" else CartReferenceConfig
@@ -123,6 +128,7 @@ def from_dict(d: dict) -> RunConfig:
     kw["controller"] = _build(ControllerConfig, d.get("controller", {}), "controller")
     kw["reference"] = _build(ref_cls, d.get("reference", {}), "reference")
     kw["sim"] = _build(SimConfig, d.get("sim", {}), "sim")
+    kw["baseline"] = _build(BaselineConfig, d.get("baseline", {}), "baseline")
     for k in ("q0", "qd0"):
         if k in kw:
             kw[k] = tuple(kw[k])
@@ -197,7 +203,7 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
     d = cfg.to_dict()
     top_hints = typing.get_type_hints(RunConfig)
     sections = {"params": type(cfg.params), "controller": ControllerConfig,
-                "reference": type(cfg.reference), "sim": SimConfig}
+                "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig}
     for key, raw in items:
         parts = key.split(".")
         if parts[0] in sections and len(parts) == 2:
@@ -209,10 +215,11 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
             d[parts[0]][parts[1]] = _to_jsonable(_coerce(raw, hints[parts[1]], key))
         elif parts[0] == "model_error_pct" and len(parts) == 2:
             d["model_error_pct"][parts[1]] = _coerce(raw, float, key)
-        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0"):
+        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law"):
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
-            allowed = "params.*, controller.*, reference.*, sim.*, model_error_pct.*, seed, q0, qd0"
+            allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, model_error_pct.*, "
+                       "law, seed, q0, qd0")
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)
 

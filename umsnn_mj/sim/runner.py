@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from umsnn_mj.control.adaptive import AdaptiveNNController
+from umsnn_mj.control.baselines import ComputedTorqueController, PDController
 from umsnn_mj.log.schema import TOPICS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
@@ -54,8 +55,15 @@ def build_model(cfg: RunConfig, *, return_xml: bool = False):
                             integrator=cfg.sim.integrator, return_xml=return_xml)
 
 
-def build_controller(cfg: RunConfig) -> AdaptiveNNController:
+def build_controller(cfg: RunConfig):
+    """The control law of ``cfg.law``; it gets the nominal model only, never the true one."""
     plant = get_plant(cfg.plant)
+    n_alpha = len(cfg.params.alpha())
+    if cfg.law == "pd":
+        return PDController(cfg.baseline, Lambda=cfg.controller.Lambda, n_alpha=n_alpha)
+    if cfg.law == "computed-torque":
+        return ComputedTorqueController(cfg.baseline, Lambda=cfg.controller.Lambda, n_alpha=n_alpha,
+                                        module=plant.module, nominal=cfg.params)
     return AdaptiveNNController(cfg.controller, regressor=plant.module.regressor_c,
                                 n_alpha=len(cfg.params.alpha()), dt=cfg.sim.control_period,
                                 alpha_nominal=cfg.params.alpha())
