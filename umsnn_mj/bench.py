@@ -1,7 +1,10 @@
 """``umsnn-mj bench``: the closed loop with logging divided by bare ``mj_step``, per plant.
 
 Both are timed in this process over the same number of physics steps on the same
-model. Prints the figures; the target of issue 3 is <= 1.5x.
+model, after a warm-up (numba's compiled step loads from its cache). "loop" is the
+stepping loop alone (controller, recording, physics); "loop+log" adds handing the
+records to the MCAP writer; "setup" is building the model, the reference and the
+controller. The target of issue 3 is loop+log <= 1.5x bare mj_step.
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ import tempfile
 import time
 
 import mujoco
-import numpy as np
 
 from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
@@ -28,34 +30,43 @@ def _bare(model, n: int) -> float:
     return time.perf_counter() - t0
 
 
-def bench_plant(plant: str, *, steps: int = 20_000) -> dict:
+def bench_plant(plant: str, *, steps: int = 20_000, repeats: int = 3, fast: bool = True) -> dict:
     from umsnn_mj.log import LogWriter
 
     cfg = get_preset(plant)
     cfg = apply_overrides(cfg, [f"sim.duration={steps * cfg.sim.control_period}"])
     model = build_model(cfg)
-    bare = min(_bare(model, steps) for _ in range(3))
-    t0 = time.perf_counter()
-    simulate(cfg, model=model)
-    loop = time.perf_counter() - t0
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "log.mcap")
-        t0 = time.perf_counter()
-        with LogWriter(path, n_alpha=len(cfg.params.alpha()), config=cfg.to_dict()) as w:
-            r = simulate(cfg, model=model, sink=log_sink(w))
-            w.finish({"n_steps": r.n_steps})
-        logged = time.perf_counter() - t0
+    simulate(apply_overrides(cfg, ["sim.duration=0.01"]), model=model, fast=fast)  # warm-up
+    bare = loop = logged = total = float("inf")
+    for _ in range(repeats):  # best of: the machine may be shared
+        bare = min(bare, _bare(model, steps))
+        r = simulate(cfg, model=model, fast=fast)
+        loop = min(loop, r.extra["loop_seconds"])
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            with LogWriter(os.path.join(tmp, "log.mcap"), n_alpha=len(cfg.params.alpha()),
+                           config=cfg.to_dict()) as w:
+                r = simulate(cfg, model=model, sink=log_sink(w), fast=fast)
+                w.finish({"n_steps": r.n_steps})
+            total = min(total, time.perf_counter() - t0)
+            logged = min(logged, r.extra["loop_seconds"])
     us = 1e6 / steps
-    return {"plant": plant, "steps": steps, "bare_us": bare * us, "loop_us": loop * us,
-            "loop_logged_us": logged * us, "ratio_loop": loop / bare, "ratio_logged": logged / bare}
+    return {"plant": plant, "steps": steps, "fast": fast, "bare_us": bare * us, "loop_us": loop * us,
+            "loop_logged_us": logged * us, "total_us": total * us,
+            "ratio_loop": loop / bare, "ratio_logged": logged / bare, "ratio_total": total / bare}
 
 
-def bench_cli(*, steps: int = 20_000) -> int:
+def bench_cli(*, steps: int = 20_000, plain: bool = False) -> int:
     rows = [bench_plant(p, steps=steps) for p in ("manipulator", "vibro-cart")]
-    print(f"{'plant':<12} {'steps':>7} {'bare mj_step':>13} {'loop':>10} {'loop+log':>10} "
-          f"{'ratio loop':>11} {'ratio loop+log':>15}")
+    if plain:
+        rows += [bench_plant(p, steps=steps, fast=False, repeats=1) for p in ("manipulator", "vibro-cart")]
+    print(f"{'plant':<12} {'path':<6} {'steps':>6} {'mj_step':>9} {'loop':>9} {'loop+log':>9} "
+          f"{'run total':>10}   ratios loop / loop+log / total")
     for r in rows:
-        print(f"{r['plant']:<12} {r['steps']:>7} {r['bare_us']:>10.2f} us {r['loop_us']:>7.2f} us "
-              f"{r['loop_logged_us']:>7.2f} us {r['ratio_loop']:>10.1f}x {r['ratio_logged']:>14.1f}x")
-    print("target (issue 3): loop+log <= 1.5x bare mj_step")
+        print(f"{r['plant']:<12} {'numba' if r['fast'] else 'plain':<6} {r['steps']:>6} "
+              f"{r['bare_us']:>6.2f} us {r['loop_us']:>6.2f} us {r['loop_logged_us']:>6.2f} us "
+              f"{r['total_us']:>7.2f} us   {r['ratio_loop']:.2f}x / {r['ratio_logged']:.2f}x / "
+              f"{r['ratio_total']:.2f}x")
+    print("per physics step; target (issue 3): loop+log <= 1.5x bare mj_step; "
+          "'run total' adds setup (model, reference) and closing the log")
     return 0

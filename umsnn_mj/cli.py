@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
     p = sub.add_parser("bench", help="closed loop with logging vs bare mj_step, per plant")
     p.add_argument("--steps", type=int, default=20_000, help="physics steps per measurement")
+    p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
     return parser
 
 
@@ -91,7 +92,7 @@ def _dispatch(args) -> int:
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
 
-        return bench_cli(steps=args.steps)
+        return bench_cli(steps=args.steps, plain=args.plain)
     raise AssertionError(args.command)
 
 

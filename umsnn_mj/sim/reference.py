@@ -90,24 +90,28 @@ def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
     dq2 = np.empty(n)
     ddq2 = np.empty(n)
     q2[0], dq2[0] = q0[1], 0.0
-
-    def acc(tt, x2, v2):
-        a, da, dda = _q1d(tt, q0[0], c)
-        return arm.passive_reference_accel(a, da, dda, x2, v2, tt, nominal,
-                                           with_friction=c.q2d_friction,
-                                           with_disturbance=c.q2d_disturbance)
-
+    h = np.diff(t)
+    m1, dm1, ddm1 = _q1d(t[:-1] + 0.5 * h, q0[0], c)  # q1d at the RK4 mid-stages
+    acc = arm.passive_reference_accel
+    kw = dict(with_friction=c.q2d_friction, with_disturbance=c.q2d_disturbance)
+    q1l, dq1l, ddq1l, tl = q1.tolist(), dq1.tolist(), ddq1.tolist(), t.tolist()
+    m1l, dm1l, ddm1l, hl = m1.tolist(), dm1.tolist(), ddm1.tolist(), h.tolist()
+    x, v = float(q0[1]), 0.0
     for i in range(n - 1):
-        h = t[i + 1] - t[i]
-        x, v, tt = q2[i], dq2[i], t[i]
-        k1x, k1v = v, acc(tt, x, v)
-        k2x, k2v = v + 0.5 * h * k1v, acc(tt + 0.5 * h, x + 0.5 * h * k1x, v + 0.5 * h * k1v)
-        k3x, k3v = v + 0.5 * h * k2v, acc(tt + 0.5 * h, x + 0.5 * h * k2x, v + 0.5 * h * k2v)
-        k4x, k4v = v + h * k3v, acc(tt + h, x + h * k3x, v + h * k3v)
+        hh, tt = hl[i], tl[i]
+        tm = tt + 0.5 * hh
+        k1x, k1v = v, acc(q1l[i], dq1l[i], ddq1l[i], x, v, tt, nominal, **kw)
+        k2x, k2v = v + 0.5 * hh * k1v, acc(m1l[i], dm1l[i], ddm1l[i], x + 0.5 * hh * k1x,
+                                           v + 0.5 * hh * k1v, tm, nominal, **kw)
+        k3x, k3v = v + 0.5 * hh * k2v, acc(m1l[i], dm1l[i], ddm1l[i], x + 0.5 * hh * k2x,
+                                           v + 0.5 * hh * k2v, tm, nominal, **kw)
+        k4x, k4v = v + hh * k3v, acc(q1l[i + 1], dq1l[i + 1], ddq1l[i + 1], x + hh * k3x,
+                                     v + hh * k3v, tt + hh, nominal, **kw)
         ddq2[i] = k1v
-        q2[i + 1] = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        dq2[i + 1] = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-    ddq2[-1] = acc(t[-1], q2[-1], dq2[-1])
+        x = x + hh / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v = v + hh / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        q2[i + 1], dq2[i + 1] = x, v
+    ddq2[-1] = acc(q1l[-1], dq1l[-1], ddq1l[-1], x, v, tl[-1], nominal, **kw)
     return Reference(t=t, q_d=np.column_stack((q1, q2)), qdot_d=np.column_stack((dq1, dq2)),
                      qddot_d=np.column_stack((ddq1, ddq2)))
 

@@ -13,11 +13,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import time
+
 import mujoco
 import numpy as np
 
 from umsnn_mj.control.adaptive import AdaptiveNNController
 from umsnn_mj.control.baselines import ComputedTorqueController, PDController
+from umsnn_mj.errors import ConfigError
 from umsnn_mj.log.schema import TOPICS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
@@ -69,24 +72,52 @@ def build_controller(cfg: RunConfig):
                                 alpha_nominal=cfg.params.alpha())
 
 
-def _alloc(n: int, n_alpha: int) -> dict[str, dict[str, np.ndarray]]:
-    out = {}
+def layout(n_alpha: int) -> dict[tuple[str, str], slice]:
+    """Columns of the record buffer: t, then every topic's fields in TOPICS order."""
+    cols, c = {}, 1
     for topic, fields in TOPICS.items():
-        d = {"t": np.zeros(n)}
         for name, size in fields.items():
             k = n_alpha if size == "alpha" else size
-            d[name] = np.zeros(n) if k == 1 else np.zeros((n, k))
+            cols[(topic, name)] = slice(c, c + k) if k > 1 else slice(c, c + 1)
+            c += k
+    return cols
+
+
+def _alloc(n: int, n_alpha: int):
+    """One (n, columns) buffer and the per-topic dict of views into it."""
+    cols = layout(n_alpha)
+    width = max(s.stop for s in cols.values())
+    buf = np.zeros((n, width))
+    out = {}
+    for topic, fields in TOPICS.items():
+        d = {"t": buf[:, 0]}
+        for name, size in fields.items():
+            sl = cols[(topic, name)]
+            d[name] = buf[:, sl] if sl.stop - sl.start > 1 else buf[:, sl.start]
         out[topic] = d
-    return out
+    return buf, out
 
 
 def _slice(topics, a: int, b: int):
     return {tp: {k: v[a:b] for k, v in d.items()} for tp, d in topics.items()}
 
 
-def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None) -> Rollout:
+def _state_reason(n_badqacc, qpos, qvel, qadr, vadr, sim, t, dt_c) -> tuple[bool, str]:
+    if n_badqacc > 0:
+        return True, f"MuJoCo reported a bad acceleration (qacc) at t = {t:.4f} s"
+    if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
+        return True, f"non-finite state at t = {t + dt_c:.4f} s"
+    return True, f"state beyond sim.state_max = {sim.state_max:g} at t = {t + dt_c:.4f} s"
+
+
+def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None,
+             fast: bool | None = None) -> Rollout:
     """Run the closed loop for ``cfg``. ``sink(chunk)`` receives recorded steps in chunks
-    (dict topic -> field -> array), e.g. a log writer; ``model`` overrides the compiled model."""
+    (dict topic -> field -> array), e.g. a log writer; ``model`` overrides the compiled model.
+
+    ``fast`` (default: on for the adaptive NN law) runs the numba-compiled step of
+    :mod:`umsnn_mj.control.fast`; ``fast=False`` the readable AdaptiveNNController.
+    Both give the same trajectory (tests/test_fast.py)."""
     plant = get_plant(cfg.plant)
     true = cfg.true_params()
     model = model if model is not None else build_model(cfg)
@@ -104,12 +135,30 @@ def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None) -
     ref = build_reference(cfg, t_grid)
     ctrl = build_controller(cfg)
     n_alpha = ctrl.n_alpha
-    rec = _alloc(n, n_alpha)
+    buf, rec = _alloc(n, n_alpha)
     S, R, E, C, A, NN, DI = (rec[k] for k in ("/state", "/reference", "/errors", "/control",
                                                "/adaptation", "/nn", "/disturbance"))
     chi_fn = plant.module.chi
     dist_fn = plant.module.disturbance
     bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+    if fast is None:
+        fast = cfg.law == "adaptive-nn"
+    if fast and cfg.law != "adaptive-nn":
+        raise ConfigError(f"the fast path implements the adaptive NN law only, not law={cfg.law!r}")
+    if fast:
+        from umsnn_mj.control import fast as fk
+
+        gains = fk.pack_gains(cfg.controller, dt=dt_c, plant=cfg.plant, tau_max=sim.tau_max,
+                              disturbance=sim.disturbance, state_max=sim.state_max)
+        fstate = fk.pack_state(ctrl)
+        ptrue = fk.pack_plant(cfg.plant, true)
+        refarr = np.ascontiguousarray(np.column_stack((ref.q_d, ref.qdot_d, ref.qddot_d)))
+        qpos, qvel, dctrl, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
+        qadr_i, vadr_i = qadr.astype(np.int64), vadr.astype(np.int64)
+        centres = ctrl.centres
+        warn = data.warning[bad_qacc]
+        step_fn = fk.control_step
+        n_sub = sim.control_every
 
     bar = None
     if progress:
@@ -120,9 +169,38 @@ def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None) -
     diverged, reason, t_div = False, "", None
     flushed = 0
     k = 0
+    t_loop = time.perf_counter()
     try:
         for k in range(n):
             t = k * dt_c
+            if fast:
+                if warn.number > 0:
+                    diverged, reason = _state_reason(1, qpos, qvel, qadr, vadr, sim, t - dt_c, dt_c)
+                    t_div = t
+                    break
+                code = step_fn(k, t, qpos, qvel, qadr_i, vadr_i, dctrl, act, qfrc, refarr, gains,
+                               centres, fstate, ptrue, buf)
+                if code == fk.NONFINITE_STATE or code == fk.STATE_BOUND:
+                    # the state left by step k - 1's physics (recorded up to k - 1)
+                    diverged, reason = _state_reason(0, qpos, qvel, qadr, vadr, sim, t - dt_c, dt_c)
+                    t_div = t
+                    break
+                if code:
+                    tau = buf[k, 17]
+                    reason = (f"non-finite torque at t = {t:.4f} s" if code == fk.NONFINITE_TAU else
+                              f"|tau| = {abs(tau):.3g} N m exceeded sim.tau_max = {sim.tau_max:g} "
+                              f"at t = {t:.4f} s")
+                    diverged, t_div = True, t
+                    k += 1
+                    break
+                for _ in range(n_sub):
+                    mujoco.mj_step(model, data)
+                if bar is not None and (k + 1) % 2000 == 0:
+                    bar.update(2000)
+                if sink is not None and k + 1 - flushed >= CHUNK:
+                    sink(_slice(rec, flushed, k + 1))
+                    flushed = k + 1
+                continue
             q = data.qpos[qadr].copy()
             qd = data.qvel[vadr].copy()
             q_d, qdot_d, qddot_d = ref.q_d[k], ref.qdot_d[k], ref.qddot_d[k]
@@ -153,13 +231,11 @@ def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None) -
             data.qfrc_applied[vadr] = -tau_d
             for _ in range(sim.control_every):
                 mujoco.mj_step(model, data)
-            if data.warning[bad_qacc].number > 0:
-                diverged, reason = True, f"MuJoCo reported a bad acceleration (qacc) at t = {t:.4f} s"
-            elif not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-                diverged, reason = True, f"non-finite state at t = {t + dt_c:.4f} s"
-            elif max(np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max:
-                diverged, reason = True, (f"state beyond sim.state_max = {sim.state_max:g} at "
-                                          f"t = {t + dt_c:.4f} s")
+            if data.warning[bad_qacc].number > 0 or not (
+                    np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))) or max(
+                    np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max:
+                diverged, reason = _state_reason(data.warning[bad_qacc].number, data.qpos, data.qvel,
+                                                 qadr, vadr, sim, t, dt_c)
             if diverged:
                 t_div = t + dt_c
                 k += 1
@@ -171,13 +247,18 @@ def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None) -
                 flushed = k + 1
         else:
             k = n
+            if fast and (warn.number > 0 or fk.check_state(qpos, qvel, qadr_i, vadr_i, sim.state_max)):
+                diverged, reason = _state_reason(warn.number, qpos, qvel, qadr, vadr, sim,
+                                                 (n - 1) * dt_c, dt_c)
+                t_div = n * dt_c
     finally:
         if bar is not None:
             bar.update(k - bar.n)
             bar.close()
     n_done = k
+    loop_seconds = time.perf_counter() - t_loop  # wall time of the loop (bench only; not logged)
     topics = _slice(rec, 0, n_done)
     if sink is not None and n_done > flushed:
         sink(_slice(rec, flushed, n_done))
     return Rollout(config=cfg, topics=topics, n_steps=n_done, diverged=diverged, reason=reason,
-                   t_diverged=t_div)
+                   t_diverged=t_div, extra={"loop_seconds": loop_seconds, "fast": bool(fast)})

@@ -1,0 +1,61 @@
+"""The numba fast path against the readable law: same trajectory (mujoco's rollout_test pattern)."""
+
+import numpy as np
+import pytest
+
+from umsnn_mj.control.fast import N_GAINS, pack_gains
+from umsnn_mj.sim.config import apply_overrides
+from umsnn_mj.sim.presets import get_preset
+from umsnn_mj.sim.runner import layout, simulate
+
+CASES = [
+    ("manipulator", "default", []),
+    ("manipulator", "theorem1", ["controller.sign=sgn"]),
+    ("manipulator", "default", ["controller.use_nn=false", "controller.use_xi=false"]),
+    ("manipulator", "default", ["controller.use_tau_n=false", "controller.use_alpha_adapt=false",
+                                "controller.projection=printed", "controller.W_N=1e-4",
+                                "controller.Upsilon=50"]),
+    ("manipulator", "default", ["controller.use_eta=false", "controller.alpha_hat0=nominal",
+                                "params.gravity=printed", "controller.g_model=9.81",
+                                "controller.regressor_sign=-1", "sim.control_every=2",
+                                "sim.timestep=5e-4"]),
+    ("vibro-cart", "default", []),
+    ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
+]
+
+
+@pytest.mark.parametrize("plant,preset,extra", CASES)
+def test_fast_matches_plain(plant, preset, extra):
+    cfg = apply_overrides(get_preset(plant, preset), ["sim.duration=0.4", *extra])
+    a, b = simulate(cfg, fast=True), simulate(cfg, fast=False)
+    assert a.extra["fast"] and not b.extra["fast"]
+    assert a.n_steps == b.n_steps and a.diverged == b.diverged and a.reason == b.reason
+    for topic in a.topics:
+        for k, v in a.topics[topic].items():
+            # same equations; only the order of floating-point sums differs (BLAS dot vs loop)
+            np.testing.assert_allclose(v, b.topics[topic][k], rtol=1e-9, atol=1e-11,
+                                       err_msg=f"{topic} {k}")
+
+
+@pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
+def test_fast_detects_divergence_like_plain(plant):
+    cfg = get_preset(plant, "paper-literal")
+    a, b = simulate(cfg, fast=True), simulate(cfg, fast=False)
+    assert a.diverged and a.n_steps == b.n_steps and a.reason == b.reason and a.t_diverged == b.t_diverged
+
+
+def test_fast_state_bound_like_plain():
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=1", "sim.state_max=0.2"])
+    a, b = simulate(cfg, fast=True), simulate(cfg, fast=False)
+    assert a.diverged and "state_max" in a.reason
+    assert (a.n_steps, a.reason, a.t_diverged) == (b.n_steps, b.reason, b.t_diverged)
+
+
+def test_layout_matches_kernel_columns():
+    cols = layout(5)
+    assert cols[("/control", "tau")].start == 17  # the kernel's r[17]
+    assert cols[("/adaptation", "alpha_hat")] == slice(21, 26)
+    assert max(s.stop for s in cols.values()) == 28 + 5
+    cfg = get_preset("manipulator")
+    assert pack_gains(cfg.controller, dt=1e-3, plant="manipulator", tau_max=1.0, disturbance=True,
+                      state_max=1.0).shape == (N_GAINS,)
