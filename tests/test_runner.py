@@ -116,7 +116,7 @@ def test_dm_control_path_matches_runner(plant):
     while not ts.last():
         ts = env.step(policy(ts))
         qs.append(ts.observation["q"])
-    r = simulate(cfg)
+    r = simulate(cfg, fast=False)  # the policy runs the readable law: bit-identical
     q = r.topics["/state"]["q"]
     np.testing.assert_array_equal(np.array(qs)[: len(q)], q)
     np.testing.assert_array_equal(np.array(policy.outputs[: len(q)]), r.topics["/control"]["tau"])
