@@ -126,3 +126,18 @@ def test_theorem1_preset_runs():
     r = simulate(short("manipulator", "theorem1", duration=2.0))
     assert not r.diverged
     assert np.any(r.topics["/adaptation"]["kappa"] > 0)  # kappa adapts only under Theorem 1
+
+
+def test_printed_reference_step_is_what_breaks_the_default():
+    """Deviation: with the printed q1d from t = 0 (1.48 rad step) the default diverges too."""
+    r = simulate(short("manipulator", "default", "reference.ramp=0", duration=0.5))
+    assert r.diverged and r.t_diverged < 0.05  # s; measured 13 ms
+
+
+def test_nothing_in_the_law_steers_q2():
+    """Deviation: tau_n acts through delta_c only. If q2d is not the zero-dynamics response
+    (here: eq 51 without the disturbance), q2 drifts and the loop eventually blows up."""
+    r = simulate(short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0))
+    e2 = np.abs(r.topics["/errors"]["q_tilde"][:, 1])
+    assert e2.max() > 0.5  # rad; with the disturbance in q2d it stays below 0.06
+    assert r.diverged  # measured: |tau| > 1e4 N m at t = 4.97 s
