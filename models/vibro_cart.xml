@@ -9,14 +9,19 @@
   The cart rests on the floor through real contact: it has a slide-x and a
   slide-z joint, so the contact normal force acts and the floor's Coulomb
   friction is mu * N. mu = 0.01 (paper) on both the cart and the floor geoms
-  (MuJoCo takes the larger of the two). The cone is elliptic and noslip
-  iterations remove the creep that the soft constraint would otherwise let
-  through under sub-threshold load (measured in `umsnn-mj crosscheck vibro-cart`).
+  (MuJoCo takes the larger of the two). The cone is elliptic, with noslip
+  iterations (creep figures below).
 
   M = 0.5 kg (cart), m = 0.138 kg point mass at l = 0.3 m on a massless rod.
   Pendulum stiffness k and damping c (not given in the paper) are the hinge's
   stiffness and damping, default 0. MuJoCo needs a positive rotational inertia
-  for the bob: 1e-12 kg m^2, below the cross-check tolerance.
+  for the bob: 1e-12 kg m^2. It changes D by 1e-12 and the forward acceleration by
+  ~2e-8 rad/s^2 at |theta_ddot| ~ 250 rad/s^2; the cross-check adds it to the analytic
+  reference (read from the compiled model) and also prints the uncorrected figure.
+  Creep measured by `umsnn-mj crosscheck vibro-cart` (5 s, drive 0.89 of the friction
+  limit): 5e-10 m with the elliptic cone, with or without noslip; 7e-10 m pyramidal.
+  The elliptic cone is what matters; noslip is kept (it costs ~15% per step) for the
+  sliding/sticking transitions.
   The values here must equal VibroCartParams' defaults (tests/test_params.py).
 -->
 <mujoco model="umsnn_vibro_cart">

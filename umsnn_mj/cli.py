@@ -36,7 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
     p = sub.add_parser("crosscheck", help="check that MuJoCo and the paper's equations agree")
-    _plant_arg(p, nargs="*")
+    # no `choices` here: argparse checks an empty nargs="*" list against them; get_plant()
+    # rejects unknown names with a one-line error naming the allowed plants
+    p.add_argument("plant", nargs="*", metavar="{" + ",".join(PLANT_NAMES) + "}")
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON to PATH")
     p.add_argument("--states", type=int, default=200, help="random states per comparison (>= 100)")
     p.add_argument("--seed", type=int, default=0)
@@ -81,6 +83,10 @@ def _dispatch(args) -> int:
     if args.command == "crosscheck":
         from umsnn_mj.crosscheck import crosscheck_cli
 
+        from umsnn_mj.plants import get_plant
+
+        for name in args.plant:
+            get_plant(name)
         return crosscheck_cli(plants=args.plant or list(PLANT_NAMES), json_path=args.json,
                               n_states=args.states, seed=args.seed)
     if args.command == "run":
