@@ -55,6 +55,28 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="closed loop with logging vs bare mj_step, per plant")
     p.add_argument("--steps", type=int, default=20_000, help="physics steps per measurement")
     p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
+    p = sub.add_parser("render", help="render a run log to an mp4 video (headless)")
+    p.add_argument("log", help="path to log.mcap")
+    p.add_argument("-o", "--output", default=None, help="video path (default: video.mp4 beside the log)")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--camera", default=None, help="camera name (default: top for the arm, follow for the cart)")
+    p.add_argument("--quality", choices=("fast", "full"), default="fast",
+                   help="fast: no shadows/reflections/multisampling (default); full: the model's visuals")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("plot", help="the paper's figures from one or several logs of one plant")
+    p.add_argument("logs", nargs="+", help="log.mcap paths (overlaid)")
+    p.add_argument("-o", "--out", default=None, help="output folder (default: figures/ beside the first log)")
+    p.add_argument("--label", action="append", default=None, help="legend label per log (repeat)")
+    p.add_argument("--format", dest="formats", action="append", default=None,
+                   help="png, pdf or svg (repeat; default png and pdf)")
+
+    p = sub.add_parser("report", help="run the presets and write runs/report/REPORT.md")
+    p.add_argument("--out", default="runs/report")
+    p.add_argument("--quick", action="store_true", help="short runs (for tests), not the paper's durations")
+    p.add_argument("--no-progress", action="store_true")
     return parser
 
 
@@ -99,6 +121,32 @@ def _dispatch(args) -> int:
         from umsnn_mj.bench import bench_cli
 
         return bench_cli(steps=args.steps, plain=args.plain)
+    if args.command == "render":
+        from pathlib import Path
+
+        from umsnn_mj.viz.video import format_render_stats, render_file
+
+        out = args.output or str(Path(args.log).with_name("video.mp4"))
+        stats = render_file(args.log, out, fps=args.fps, width=args.width, height=args.height,
+                            camera=args.camera, fast=args.quality == "fast",
+                            progress=not args.no_progress)
+        print(format_render_stats(stats))
+        return 0
+    if args.command == "plot":
+        from pathlib import Path
+
+        from umsnn_mj.viz.figures import plot_files
+
+        out = args.out or str(Path(args.logs[0]).with_name("figures"))
+        written = plot_files(args.logs, out, formats=tuple(args.formats or ("png", "pdf")),
+                             labels=args.label)
+        for w in written:
+            print(w)
+        return 0
+    if args.command == "report":
+        from umsnn_mj.viz.report import report_cli
+
+        return report_cli(out=args.out, quick=args.quick, progress=not args.no_progress)
     raise AssertionError(args.command)
 
 

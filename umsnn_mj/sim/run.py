@@ -126,11 +126,10 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video) -
     for a, b, c in rows:
         print(f"  {a:<{w0}}  {b:<{w1}}  {c}")
     if video:
-        from umsnn_mj.viz.video import render_log_file
+        from umsnn_mj.viz.video import format_render_stats, render_file
 
-        info = render_log_file(run_dir / "log.mcap", run_dir / "video.mp4")
-        print(f"  video: {run_dir / 'video.mp4'} ({info['frames']} frames, "
-              f"{info['fps_total']:.0f} frames/s)")
+        stats = render_file(run_dir / "log.mcap", run_dir / "video.mp4", progress=progress)
+        print("  video: " + format_render_stats(stats))
     if rollout.diverged:
         raise DivergenceError(f"run diverged: {rollout.reason} (log kept in {run_dir})")
     return 0
