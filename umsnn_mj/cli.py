@@ -55,6 +55,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="closed loop with logging vs bare mj_step, per plant")
     p.add_argument("--steps", type=int, default=20_000, help="physics steps per measurement")
     p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
+    p.add_argument("--no-sweep", action="store_true", help="skip the sweep line (all cores vs one)")
+    p.add_argument("--sweep-rollouts", type=int, default=None, help="rollouts per sweep measurement")
+    p.add_argument("--sweep-duration", type=float, default=20.0, help="seconds per sweep rollout")
+    p = sub.add_parser("sweep", help="run a study (grid, random, Monte-Carlo, variants) from a TOML spec")
+    p.add_argument("spec", help="TOML spec (see README, 'Sweep specs')")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
+    p.add_argument("--workers", type=int, default=None, help="parallel rollouts (default: all cores)")
+    p.add_argument("--out", default=None, help="results folder (default: the spec's out)")
+    p.add_argument("--duration", type=float, default=None, help="override the spec's duration")
+    p.add_argument("--plot", action="store_true", help="summarise when done (plots, summary.md)")
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("summarize", help="plots and summary.md of a sweep's results folder")
+    p.add_argument("out", help="the sweep's results folder")
+
     p = sub.add_parser("render", help="render a run log to an mp4 video (headless)")
     p.add_argument("log", help="path to log.mcap")
     p.add_argument("-o", "--output", default=None, help="video path (default: video.mp4 beside the log)")
@@ -120,7 +136,22 @@ def _dispatch(args) -> int:
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
 
-        return bench_cli(steps=args.steps, plain=args.plain)
+        rc = bench_cli(steps=args.steps, plain=args.plain)
+        if not args.no_sweep:
+            from umsnn_mj.studies.sweep import bench_sweep
+
+            bench_sweep(args.sweep_rollouts, args.sweep_duration)
+        return rc
+    if args.command == "sweep":
+        from umsnn_mj.studies.sweep import sweep_cli
+
+        return sweep_cli(args.spec, backend=args.backend, address=args.address, workers=args.workers,
+                         plot=args.plot, out=args.out, progress=not args.no_progress,
+                         duration=args.duration)
+    if args.command == "summarize":
+        from umsnn_mj.studies.sweep import summarize_cli
+
+        return summarize_cli(args.out)
     if args.command == "render":
         from pathlib import Path
 

@@ -7,6 +7,7 @@ of results.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import typing
 from dataclasses import dataclass, field
@@ -138,8 +139,14 @@ def from_dict(d: dict) -> RunConfig:
     return RunConfig(**kw)
 
 
+@functools.lru_cache(maxsize=None)
+def _hints(cls) -> dict:
+    """typing.get_type_hints, cached (it costs ~1 ms and sweeps build thousands of configs)."""
+    return typing.get_type_hints(cls)
+
+
 def _build(cls, values: dict, prefix: str):
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     kw = {}
     for k, v in values.items():
@@ -201,14 +208,14 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
     ConfigError naming the key and what is allowed."""
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     d = cfg.to_dict()
-    top_hints = typing.get_type_hints(RunConfig)
+    top_hints = _hints(RunConfig)
     sections = {"params": type(cfg.params), "controller": ControllerConfig,
                 "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig}
     for key, raw in items:
         parts = key.split(".")
         if parts[0] in sections and len(parts) == 2:
             cls = sections[parts[0]]
-            hints = typing.get_type_hints(cls)
+            hints = _hints(cls)
             if parts[1] not in hints:
                 names = sorted(f.name for f in dataclasses.fields(cls))
                 raise ConfigError(f"unknown key {key!r}: {parts[0]} has {', '.join(names)}")
