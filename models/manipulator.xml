@@ -30,7 +30,7 @@
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1=".2 .3 .4" rgb2=".15 .2 .25"
              width="300" height="300" mark="edge" markrgb=".3 .4 .5"/>
-    <material name="grid" texture="grid" texrepeat="4 4" texuniform="true"/>
+    <material name="grid" texture="grid" texrepeat="6 6" texuniform="true"/>
     <material name="link1" rgba=".85 .45 .15 1"/>
     <material name="link2" rgba=".2 .55 .85 1"/>
     <material name="joint" rgba=".3 .3 .3 1"/>
@@ -38,7 +38,7 @@
 
   <worldbody>
     <light name="top" pos="0 0 6" dir="0 0 -1" diffuse=".8 .8 .8"/>
-    <geom name="table" type="plane" size="4 4 .1" pos="0 0 -0.06" material="grid"
+    <geom name="table" type="plane" size="6 6 .1" pos="0 0 -0.06" material="grid"
           contype="0" conaffinity="0"/>
     <camera name="top" pos="0 0 7.5" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <camera name="oblique" pos="0 -5.2 4.4" xyaxes="1 0 0 0 .65 .76" fovy="45"/>
