@@ -74,3 +74,43 @@ def test_bad_input_one_line_nonzero(argv, code, needle, capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0]
     assert not (tmp_path / "x").exists()
+
+
+def test_views_refuse_bad_logs_in_one_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "manipulator", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
+    data = (out / "log.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    cases = [
+        (["plot", str(tmp_path / "missing.mcap")], "no such log file"),
+        (["plot", str(cut), "-o", str(tmp_path / "f")], "truncated"),
+        (["render", str(cut), "-o", str(tmp_path / "v.mp4"), "--no-progress"], "truncated"),
+    ]
+    cart = tmp_path / "cart"
+    assert main(["run", "vibro-cart", "--duration", "0.01", "--out", str(cart), "--no-progress"]) == 0
+    cases.append((["plot", str(out / "log.mcap"), str(cart / "log.mcap"), "-o", str(tmp_path / "g")],
+                  "plant"))
+    capsys.readouterr()
+    for argv, needle in cases:
+        assert main(argv) != 0
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], (argv, err)
+    assert not (tmp_path / "v.mp4").exists()
+    # accepted on request: the whole steps of the cut log
+    assert main(["plot", str(cut), "-o", str(tmp_path / "f"), "--allow-partial"]) == 0
+
+
+def test_run_with_video(tmp_path):
+    import imageio.v3 as iio
+
+    from umsnn_mj.viz.gl import backend_available
+
+    if backend_available() is None:
+        pytest.skip("no headless OpenGL backend (EGL/OSMesa) on this machine")
+    out = tmp_path / "vid"
+    assert main(["run", "manipulator", "--duration", "1", "--out", str(out), "--no-progress",
+                 "--video"]) == 0
+    frames = iio.imread(out / "video.mp4")
+    assert frames.shape == (30, 480, 640, 3)  # floor(0.999 s * 30 fps) + 1
+    assert frames.reshape(30, -1).std(axis=1).min() > 5  # not blank

@@ -81,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quality", choices=("fast", "full"), default="fast",
                    help="fast: no shadows/reflections/multisampling (default); full: the model's visuals")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="accept a truncated log (a killed run) and use the whole steps it holds")
 
     p = sub.add_parser("plot", help="the paper's figures from one or several logs of one plant")
     p.add_argument("logs", nargs="+", help="log.mcap paths (overlaid)")
@@ -88,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--label", action="append", default=None, help="legend label per log (repeat)")
     p.add_argument("--format", dest="formats", action="append", default=None,
                    help="png, pdf or svg (repeat; default png and pdf)")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="accept truncated logs (killed runs) and use the whole steps they hold")
 
     p = sub.add_parser("report", help="run the presets and write runs/report/REPORT.md")
     p.add_argument("--out", default="runs/report")
@@ -155,22 +159,24 @@ def _dispatch(args) -> int:
     if args.command == "render":
         from pathlib import Path
 
-        from umsnn_mj.viz.video import format_render_stats, render_file
+        from umsnn_mj.viz.video import format_render_stats, render_log
 
+        log = _read_whole_log(args.log, args.allow_partial)
         out = args.output or str(Path(args.log).with_name("video.mp4"))
-        stats = render_file(args.log, out, fps=args.fps, width=args.width, height=args.height,
-                            camera=args.camera, fast=args.quality == "fast",
-                            progress=not args.no_progress)
+        stats = render_log(log, out, fps=args.fps, width=args.width, height=args.height,
+                           camera=args.camera, fast=args.quality == "fast",
+                           progress=not args.no_progress)
         print(format_render_stats(stats))
         return 0
     if args.command == "plot":
         from pathlib import Path
 
-        from umsnn_mj.viz.figures import plot_files
+        from umsnn_mj.viz.figures import plot_logs
 
+        logs = [_read_whole_log(p, args.allow_partial) for p in args.logs]
         out = args.out or str(Path(args.logs[0]).with_name("figures"))
-        written = plot_files(args.logs, out, formats=tuple(args.formats or ("png", "pdf")),
-                             labels=args.label)
+        written = plot_logs(logs, out, formats=tuple(args.formats or ("png", "pdf")),
+                            labels=args.label)
         for w in written:
             print(w)
         return 0
@@ -179,6 +185,19 @@ def _dispatch(args) -> int:
 
         return report_cli(out=args.out, quick=args.quick, progress=not args.no_progress)
     raise AssertionError(args.command)
+
+
+def _read_whole_log(path, allow_partial: bool):
+    """read_log, refusing a truncated log (a killed run) unless the user accepts it."""
+    from umsnn_mj.errors import LogError
+    from umsnn_mj.log import read_log
+
+    log = read_log(path)
+    if not log.complete and not allow_partial:
+        n = len(log.topics.get("/state", {}).get("t", ()))
+        raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {n} whole "
+                       f"steps: pass --allow-partial to use them")
+    return log
 
 
 if __name__ == "__main__":  # pragma: no cover
