@@ -260,3 +260,50 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     qfrc[vadr[0]] = -td0
     qfrc[vadr[1]] = -td1
     return OK
+
+
+BAD_QACC = 5  # status code: MuJoCo's bad-qacc warning (it has reset the data)
+
+
+def _mj_step_cfunc():
+    """MuJoCo's C mj_step through ctypes, so the compiled loop calls it without Python;
+    None where the shared library cannot be found (the runner then steps from Python)."""
+    import ctypes
+    import glob
+    import os
+
+    import mujoco
+
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll"):
+        for path in sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), pattern))):
+            try:
+                fn = ctypes.CDLL(path).mj_step
+            except (OSError, AttributeError):
+                continue
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+            fn.restype = None
+            return fn
+    return None
+
+
+MJ_STEP = _mj_step_cfunc()
+
+
+@numba.njit(cache=True)
+def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
+              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec):
+    """Control steps k0 .. k1-1 with their physics, all compiled. Returns (k, code): code OK
+    and k = k1 when the chunk ran through; else the step count recorded so far and why it
+    stopped (a torque code after recording step k-1, a state or BAD_QACC code after its physics)."""
+    for k in range(k0, k1):
+        code = control_step(k, k * dt_c, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
+                            st, p, rec)
+        if code == NONFINITE_STATE or code == STATE_BOUND:
+            return k, code
+        if code != OK:
+            return k + 1, code
+        for _ in range(n_sub):
+            mj_step(m_ptr, d_ptr)
+        if warnings[bad_qacc] > 0:
+            return k + 1, BAD_QACC
+    return k1, OK

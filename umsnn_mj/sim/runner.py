@@ -102,12 +102,127 @@ def _slice(topics, a: int, b: int):
     return {tp: {k: v[a:b] for k, v in d.items()} for tp, d in topics.items()}
 
 
-def _state_reason(n_badqacc, qpos, qvel, qadr, vadr, sim, t, dt_c) -> tuple[bool, str]:
+def _state_reason(n_badqacc, qpos, qvel, qadr, vadr, sim, t, dt_c) -> str:
+    """Why the state after the physics of the step at time t stops the run."""
     if n_badqacc > 0:
-        return True, f"MuJoCo reported a bad acceleration (qacc) at t = {t:.4f} s"
+        return f"MuJoCo reported a bad acceleration (qacc) at t = {t:.4f} s"
     if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
-        return True, f"non-finite state at t = {t + dt_c:.4f} s"
-    return True, f"state beyond sim.state_max = {sim.state_max:g} at t = {t + dt_c:.4f} s"
+        return f"non-finite state at t = {t + dt_c:.4f} s"
+    return f"state beyond sim.state_max = {sim.state_max:g} at t = {t + dt_c:.4f} s"
+
+
+def _torque_reason(tau: float, sim, t: float) -> str:
+    if not np.isfinite(tau):
+        return f"non-finite torque at t = {t:.4f} s"
+    return f"|tau| = {abs(tau):.3g} N m exceeded sim.tau_max = {sim.tau_max:g} at t = {t:.4f} s"
+
+
+def _state_bad(data, qadr, vadr, sim, bad_qacc) -> bool:
+    return bool(data.warning[bad_qacc].number > 0
+                or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+                or max(np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max)
+
+
+class _Loop:
+    """What both loops share: MjData, the reference, the record buffer, progress and sink."""
+
+    def __init__(self, cfg, model, data, qadr, vadr, act, ref, ctrl, buf, rec, bar, sink):
+        self.cfg, self.sim, self.model, self.data = cfg, cfg.sim, model, data
+        self.qadr, self.vadr, self.act = qadr, vadr, act
+        self.ref, self.ctrl, self.buf, self.rec, self.bar, self.sink = ref, ctrl, buf, rec, bar, sink
+        self.dt_c = cfg.sim.control_period
+        self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+    def emit(self, k0: int, k1: int) -> None:
+        if self.sink is not None and k1 > k0:
+            self.sink(_slice(self.rec, k0, k1))
+        if self.bar is not None:
+            self.bar.update(k1 - k0)
+
+    def finish_state(self, n: int):
+        """The state left by the last step's physics."""
+        if _state_bad(self.data, self.qadr, self.vadr, self.sim, self.bad_qacc):
+            t = (n - 1) * self.dt_c
+            return n, _state_reason(self.data.warning[self.bad_qacc].number, self.data.qpos,
+                                    self.data.qvel, self.qadr, self.vadr, self.sim, t, self.dt_c), t + self.dt_c
+        return n, "", None
+
+
+def _run_fast(L: _Loop, n: int):
+    """The compiled loop (control law, records and mj_step in numba), in chunks.
+    Returns (steps recorded, reason or "", t_diverged)."""
+    from umsnn_mj.control import fast as fk
+
+    cfg, sim, data, dt_c = L.cfg, L.sim, L.data, L.dt_c
+    gains = fk.pack_gains(cfg.controller, dt=dt_c, plant=cfg.plant, tau_max=sim.tau_max,
+                          disturbance=sim.disturbance, state_max=sim.state_max)
+    fstate = fk.pack_state(L.ctrl)
+    ptrue = fk.pack_plant(cfg.plant, cfg.true_params())
+    refarr = np.ascontiguousarray(np.column_stack((L.ref.q_d, L.ref.qdot_d, L.ref.qddot_d)))
+    qadr, vadr = L.qadr.astype(np.int64), L.vadr.astype(np.int64)
+    warnings = data.warning.number
+    k = 0
+    while k < n:
+        k1 = min(n, k + CHUNK)
+        k_new, code = fk.run_chunk(k, k1, dt_c, sim.control_every, fk.MJ_STEP, L.model._address,
+                                   data._address, warnings, L.bad_qacc, data.qpos, data.qvel, qadr,
+                                   vadr, data.ctrl, L.act, data.qfrc_applied, refarr, gains,
+                                   L.ctrl.centres, fstate, ptrue, L.buf)
+        L.emit(k, k_new)
+        if code != fk.OK:
+            t = (k_new - 1) * dt_c  # the last recorded step
+            if code in (fk.NONFINITE_TAU, fk.TAU_BOUND):
+                return k_new, _torque_reason(L.buf[k_new - 1, 17], sim, t), t
+            return k_new, _state_reason(int(code == fk.BAD_QACC), data.qpos, data.qvel, qadr, vadr,
+                                        sim, t, dt_c), t + dt_c
+        k = k_new
+    return L.finish_state(n)
+
+
+def _run_plain(L: _Loop, n: int):
+    """The readable loop: the controller object, one Python step at a time."""
+    cfg, sim, data, dt_c, rec = L.cfg, L.sim, L.data, L.dt_c, L.rec
+    plant = get_plant(cfg.plant)
+    true = cfg.true_params()
+    chi_fn, dist_fn = plant.module.chi, plant.module.disturbance
+    S, R, E, C, A, NN, DI = (rec[k] for k in ("/state", "/reference", "/errors", "/control",
+                                               "/adaptation", "/nn", "/disturbance"))
+    ctrl, ref, qadr, vadr = L.ctrl, L.ref, L.qadr, L.vadr
+    flushed = 0
+    for k in range(n):
+        t = k * dt_c
+        q = data.qpos[qadr].copy()
+        qd = data.qvel[vadr].copy()
+        q_d, qdot_d, qddot_d = ref.q_d[k], ref.qdot_d[k], ref.qddot_d[k]
+        out = ctrl.step(t, q, qd, q_d, qdot_d, qddot_d)
+        tau_d = dist_fn(t, true) if sim.disturbance else np.zeros(2)
+        st = ctrl.state
+        S["t"][k] = t  # every topic's t is this one column
+        S["q"][k], S["qdot"][k] = q, qd
+        R["q_d"][k], R["qdot_d"][k], R["qddot_d"][k] = q_d, qdot_d, qddot_d
+        E["q_tilde"][k], E["qdot_tilde"][k], E["delta"][k] = out.q_tilde, out.qdot_tilde, out.delta
+        C["tau"][k], C["tau_c"][k], C["tau_n"][k], C["xi"][k] = out.tau, out.tau_c, out.tau_n, out.xi
+        A["alpha_hat"][k], A["w_hat_norm"][k] = st.alpha_hat, np.sqrt(st.W_hat @ st.W_hat)
+        A["eta"][k], A["kappa"][k] = st.eta, st.kappa
+        NN["chi"][k] = chi_fn(q, qd, out.rho, out.rho_dot, true)[0]
+        NN["chi_hat"][k] = out.chi_hat
+        DI["matched"][k], DI["mismatched"][k] = tau_d
+        if not np.isfinite(out.tau) or abs(out.tau) > sim.tau_max:
+            L.emit(flushed, k + 1)
+            return k + 1, _torque_reason(out.tau, sim, t), t
+        data.ctrl[L.act] = out.tau
+        data.qfrc_applied[vadr] = -tau_d
+        for _ in range(sim.control_every):
+            mujoco.mj_step(L.model, data)
+        if _state_bad(data, qadr, vadr, sim, L.bad_qacc):
+            L.emit(flushed, k + 1)
+            return k + 1, _state_reason(data.warning[L.bad_qacc].number, data.qpos, data.qvel, qadr,
+                                        vadr, sim, t, dt_c), t + dt_c
+        if k + 1 - flushed >= CHUNK:
+            L.emit(flushed, k + 1)
+            flushed = k + 1
+    L.emit(flushed, n)
+    return n, "", None
 
 
 def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None,
@@ -115,11 +230,19 @@ def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None,
     """Run the closed loop for ``cfg``. ``sink(chunk)`` receives recorded steps in chunks
     (dict topic -> field -> array), e.g. a log writer; ``model`` overrides the compiled model.
 
-    ``fast`` (default: on for the adaptive NN law) runs the numba-compiled step of
+    ``fast`` (default: on for the adaptive NN law) runs the compiled loop of
     :mod:`umsnn_mj.control.fast`; ``fast=False`` the readable AdaptiveNNController.
     Both give the same trajectory (tests/test_fast.py)."""
     plant = get_plant(cfg.plant)
-    true = cfg.true_params()
+    if fast is None:
+        fast = cfg.law == "adaptive-nn"
+    if fast and cfg.law != "adaptive-nn":
+        raise ConfigError(f"the fast path implements the adaptive NN law only, not law={cfg.law!r}")
+    if fast:
+        from umsnn_mj.control import fast as fk
+
+        if fk.MJ_STEP is None:  # no C mj_step to call from the compiled loop
+            fast = False
     model = model if model is not None else build_model(cfg)
     data = mujoco.MjData(model)
     qadr, vadr = plant.addresses(model)
@@ -128,137 +251,25 @@ def simulate(cfg: RunConfig, *, progress: bool = False, sink=None, model=None,
     data.qvel[vadr] = cfg.qd0
     mujoco.mj_forward(model, data)
 
-    sim = cfg.sim
-    dt_c = sim.control_period
-    n = int(round(sim.duration / dt_c))
-    t_grid = np.arange(n + 1) * dt_c
-    ref = build_reference(cfg, t_grid)
+    dt_c = cfg.sim.control_period
+    n = int(round(cfg.sim.duration / dt_c))
+    ref = build_reference(cfg, np.arange(n + 1) * dt_c)
     ctrl = build_controller(cfg)
-    n_alpha = ctrl.n_alpha
-    buf, rec = _alloc(n, n_alpha)
-    S, R, E, C, A, NN, DI = (rec[k] for k in ("/state", "/reference", "/errors", "/control",
-                                               "/adaptation", "/nn", "/disturbance"))
-    chi_fn = plant.module.chi
-    dist_fn = plant.module.disturbance
-    bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-    if fast is None:
-        fast = cfg.law == "adaptive-nn"
-    if fast and cfg.law != "adaptive-nn":
-        raise ConfigError(f"the fast path implements the adaptive NN law only, not law={cfg.law!r}")
-    if fast:
-        from umsnn_mj.control import fast as fk
-
-        gains = fk.pack_gains(cfg.controller, dt=dt_c, plant=cfg.plant, tau_max=sim.tau_max,
-                              disturbance=sim.disturbance, state_max=sim.state_max)
-        fstate = fk.pack_state(ctrl)
-        ptrue = fk.pack_plant(cfg.plant, true)
-        refarr = np.ascontiguousarray(np.column_stack((ref.q_d, ref.qdot_d, ref.qddot_d)))
-        qpos, qvel, dctrl, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
-        qadr_i, vadr_i = qadr.astype(np.int64), vadr.astype(np.int64)
-        centres = ctrl.centres
-        warn = data.warning[bad_qacc]
-        step_fn = fk.control_step
-        n_sub = sim.control_every
-
+    buf, rec = _alloc(n, ctrl.n_alpha)
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=n, unit="step", desc=f"{cfg.plant}/{cfg.preset}", mininterval=0.5,
                    dynamic_ncols=True)
-    diverged, reason, t_div = False, "", None
-    flushed = 0
-    k = 0
+    L = _Loop(cfg, model, data, qadr, vadr, act, ref, ctrl, buf, rec, bar, sink)
     t_loop = time.perf_counter()
     try:
-        for k in range(n):
-            t = k * dt_c
-            if fast:
-                if warn.number > 0:
-                    diverged, reason = _state_reason(1, qpos, qvel, qadr, vadr, sim, t - dt_c, dt_c)
-                    t_div = t
-                    break
-                code = step_fn(k, t, qpos, qvel, qadr_i, vadr_i, dctrl, act, qfrc, refarr, gains,
-                               centres, fstate, ptrue, buf)
-                if code == fk.NONFINITE_STATE or code == fk.STATE_BOUND:
-                    # the state left by step k - 1's physics (recorded up to k - 1)
-                    diverged, reason = _state_reason(0, qpos, qvel, qadr, vadr, sim, t - dt_c, dt_c)
-                    t_div = t
-                    break
-                if code:
-                    tau = buf[k, 17]
-                    reason = (f"non-finite torque at t = {t:.4f} s" if code == fk.NONFINITE_TAU else
-                              f"|tau| = {abs(tau):.3g} N m exceeded sim.tau_max = {sim.tau_max:g} "
-                              f"at t = {t:.4f} s")
-                    diverged, t_div = True, t
-                    k += 1
-                    break
-                for _ in range(n_sub):
-                    mujoco.mj_step(model, data)
-                if bar is not None and (k + 1) % 2000 == 0:
-                    bar.update(2000)
-                if sink is not None and k + 1 - flushed >= CHUNK:
-                    sink(_slice(rec, flushed, k + 1))
-                    flushed = k + 1
-                continue
-            q = data.qpos[qadr].copy()
-            qd = data.qvel[vadr].copy()
-            q_d, qdot_d, qddot_d = ref.q_d[k], ref.qdot_d[k], ref.qddot_d[k]
-            out = ctrl.step(t, q, qd, q_d, qdot_d, qddot_d)
-            tau_d = dist_fn(t, true) if sim.disturbance else np.zeros(2)
-            st = ctrl.state
-            for d in rec.values():
-                d["t"][k] = t
-            S["q"][k], S["qdot"][k] = q, qd
-            R["q_d"][k], R["qdot_d"][k], R["qddot_d"][k] = q_d, qdot_d, qddot_d
-            E["q_tilde"][k], E["qdot_tilde"][k], E["delta"][k] = out.q_tilde, out.qdot_tilde, out.delta
-            C["tau"][k], C["tau_c"][k], C["tau_n"][k], C["xi"][k] = out.tau, out.tau_c, out.tau_n, out.xi
-            A["alpha_hat"][k], A["w_hat_norm"][k] = st.alpha_hat, np.sqrt(st.W_hat @ st.W_hat)
-            A["eta"][k], A["kappa"][k] = st.eta, st.kappa
-            NN["chi"][k] = chi_fn(q, qd, out.rho, out.rho_dot, true)[0]
-            NN["chi_hat"][k] = out.chi_hat
-            DI["matched"][k], DI["mismatched"][k] = tau_d
-            if not np.isfinite(out.tau):
-                diverged, reason = True, f"non-finite torque at t = {t:.4f} s"
-            elif abs(out.tau) > sim.tau_max:
-                diverged, reason = True, (f"|tau| = {abs(out.tau):.3g} N m exceeded sim.tau_max = "
-                                          f"{sim.tau_max:g} at t = {t:.4f} s")
-            if diverged:
-                t_div = t
-                k += 1
-                break
-            data.ctrl[act] = out.tau
-            data.qfrc_applied[vadr] = -tau_d
-            for _ in range(sim.control_every):
-                mujoco.mj_step(model, data)
-            if data.warning[bad_qacc].number > 0 or not (
-                    np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))) or max(
-                    np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max:
-                diverged, reason = _state_reason(data.warning[bad_qacc].number, data.qpos, data.qvel,
-                                                 qadr, vadr, sim, t, dt_c)
-            if diverged:
-                t_div = t + dt_c
-                k += 1
-                break
-            if bar is not None and (k + 1) % 2000 == 0:
-                bar.update(2000)
-            if sink is not None and k + 1 - flushed >= CHUNK:
-                sink(_slice(rec, flushed, k + 1))
-                flushed = k + 1
-        else:
-            k = n
-            if fast and (warn.number > 0 or fk.check_state(qpos, qvel, qadr_i, vadr_i, sim.state_max)):
-                diverged, reason = _state_reason(warn.number, qpos, qvel, qadr, vadr, sim,
-                                                 (n - 1) * dt_c, dt_c)
-                t_div = n * dt_c
+        n_done, reason, t_div = (_run_fast if fast else _run_plain)(L, n)
     finally:
         if bar is not None:
-            bar.update(k - bar.n)
             bar.close()
-    n_done = k
     loop_seconds = time.perf_counter() - t_loop  # wall time of the loop (bench only; not logged)
-    topics = _slice(rec, 0, n_done)
-    if sink is not None and n_done > flushed:
-        sink(_slice(rec, flushed, n_done))
-    return Rollout(config=cfg, topics=topics, n_steps=n_done, diverged=diverged, reason=reason,
-                   t_diverged=t_div, extra={"loop_seconds": loop_seconds, "fast": bool(fast)})
+    return Rollout(config=cfg, topics=_slice(rec, 0, n_done), n_steps=n_done, diverged=bool(reason),
+                   reason=reason, t_diverged=t_div,
+                   extra={"loop_seconds": loop_seconds, "fast": bool(fast)})
