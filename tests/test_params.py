@@ -208,3 +208,20 @@ def test_models_found_from_another_working_directory(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["manipulator", "3", "vibro-cart", "3", "coulomb", "3"]
+
+
+def test_installed_package_ships_its_models(tmp_path):
+    """The installed package (no source tree on the path) finds the MJCF files it ships."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    code = ("import umsnn_mj, umsnn_mj.models as m, mujoco\n"
+            "print(umsnn_mj.__file__)\nprint(m.models_dir())\n"
+            "print(mujoco.MjModel.from_xml_path(str(m.model_path('vibro_cart.xml'))).nbody)\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=60)
+    if out.returncode != 0 and "No module named 'umsnn_mj'" in out.stderr:
+        pytest.skip("umsnn_mj is not installed in this interpreter (source checkout only)")
+    assert out.returncode == 0, out.stderr
+    pkg, models, nbody = out.stdout.split()
+    assert nbody == "3"
+    if "site-packages" in pkg:  # a wheel install: the models live inside the package
+        assert models.startswith(os.path.dirname(pkg))
