@@ -114,3 +114,24 @@ def test_run_with_video(tmp_path):
     frames = iio.imread(out / "video.mp4")
     assert frames.shape == (30, 480, 640, 3)  # floor(0.999 s * 30 fps) + 1
     assert frames.reshape(30, -1).std(axis=1).min() > 5  # not blank
+
+
+def test_run_on_user_mjcf_and_bad_mjcf(tmp_path, capsys):
+    from umsnn_mj.models import model_path
+
+    good = tmp_path / "arm.xml"
+    good.write_text(model_path("manipulator.xml").read_text())
+    assert main(["run", "manipulator", "--duration", "0.1", "--mjcf", str(good), "--out",
+                 str(tmp_path / "ok"), "--no-progress"]) == 0
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body name='link1'></worldbody></mujoco>")
+    renamed = tmp_path / "renamed.xml"
+    renamed.write_text(good.read_text().replace('name="elbow"', 'name="knee"'))
+    capsys.readouterr()
+    for path, needle in ((bad, "malformed MJCF"), (tmp_path / "none.xml", "not found"),
+                         (renamed, "elbow")):
+        rc = main(["run", "manipulator", "--duration", "0.1", "--mjcf", str(path), "--out",
+                   str(tmp_path / "x"), "--no-progress"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and needle in err[0], (path, err)
+        assert not (tmp_path / "x").exists() and not (tmp_path / "x.partial").exists()

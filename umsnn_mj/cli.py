@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="simulated seconds (sim.duration)")
     p.add_argument("--seed", type=int, help="seed (recorded; used by randomised studies)")
     p.add_argument("--out", help="run directory (default runs/<timestamp>-<plant>-<preset>)")
+    p.add_argument("--mjcf", help="run on your own MJCF of the plant (same joint/body names)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
     p = sub.add_parser("bench", help="closed loop with logging vs bare mj_step, per plant")
@@ -134,6 +135,8 @@ def _dispatch(args) -> int:
     if args.command == "run":
         from umsnn_mj.sim.run import run_cli
 
+        if args.mjcf:
+            args.overrides.append(f"mjcf={args.mjcf}")
         return run_cli(plant=args.plant, preset=args.preset, overrides=args.overrides,
                        duration=args.duration, seed=args.seed, out=args.out,
                        progress=not args.no_progress, video=args.video)

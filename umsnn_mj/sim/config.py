@@ -72,6 +72,7 @@ class RunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     q0: tuple[float, float] = (0.09, -0.09)
     qd0: tuple[float, float] = (0.0, 0.0)
+    mjcf: str = ""  # path of a user MJCF for the plant ("" = the shipped model); params still apply
 
     def __post_init__(self) -> None:
         plant = get_plant(self.plant)
@@ -222,11 +223,11 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
             d[parts[0]][parts[1]] = _to_jsonable(_coerce(raw, hints[parts[1]], key))
         elif parts[0] == "model_error_pct" and len(parts) == 2:
             d["model_error_pct"][parts[1]] = _coerce(raw, float, key)
-        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law"):
+        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law", "mjcf"):
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
             allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, model_error_pct.*, "
-                       "law, seed, q0, qd0")
+                       "law, seed, q0, qd0, mjcf")
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)
 

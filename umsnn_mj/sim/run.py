@@ -72,11 +72,11 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
     if run_dir.exists():
         raise ConfigError(f"output directory {run_dir} exists: choose another --out")
+    model, xml = build_model(cfg, return_xml=True)  # bad MJCF fails here, before any output
     partial = run_dir.with_name(run_dir.name + ".partial")
     if partial.exists():
         shutil.rmtree(partial)
     partial.mkdir(parents=True)
-    model, xml = build_model(cfg, return_xml=True)
     config = cfg.to_dict()
     meta = {**config, "versions": versions()}  # flat: RunLog.config["plant"], ["preset"], ...
     _write_json(partial / "config.json", config)

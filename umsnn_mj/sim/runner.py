@@ -54,7 +54,7 @@ def build_reference(cfg: RunConfig, t: np.ndarray):
 
 def build_model(cfg: RunConfig, *, return_xml: bool = False):
     plant = get_plant(cfg.plant)
-    return plant.load_model(cfg.true_params(), timestep=cfg.sim.timestep,
+    return plant.load_model(cfg.true_params(), path=cfg.mjcf or None, timestep=cfg.sim.timestep,
                             integrator=cfg.sim.integrator, return_xml=return_xml)
 
 
