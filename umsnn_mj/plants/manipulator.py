@@ -179,14 +179,6 @@ def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
     )
 
 
-def regressor_c_printed(q, qd, rho, rho_dot, g: float) -> np.ndarray:
-    """Y_c as printed (with the typeset dots restored): the negative of :func:`regressor_c`.
-
-    Kept for the ``paper-literal`` preset's ``regressor_sign=-1`` switch.
-    """
-    return -regressor_c(q, qd, rho, rho_dot, g)
-
-
 def chi(q, qd, rho, rho_dot, p: ManipulatorParams) -> np.ndarray:
     """chi(z) of eq (22): the passive row of D rho_dot + C rho + G + F, shape (1,).
 

@@ -27,8 +27,7 @@ def _settling_time(t, err, band):
 
 
 def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float,
-                    diverged: bool = False, t_diverged: float | None = None,
-                    duration: float | None = None) -> dict:
+                    diverged: bool = False, t_diverged: float | None = None) -> dict:
     """RMS/IAE/max error per joint after ``settle_time``, settling time into ``band``,
     torque min/max and total variation, cart displacement and mean speed, divergence."""
     t = topics["/state"]["t"]

@@ -40,7 +40,7 @@ def versions() -> dict:
 def rollout_metrics(r: Rollout) -> dict:
     s = r.config.sim
     return compute_metrics(r.topics, plant=r.config.plant, settle_time=s.settle_time, band=s.band,
-                           diverged=r.diverged, t_diverged=r.t_diverged, duration=s.duration)
+                           diverged=r.diverged, t_diverged=r.t_diverged)
 
 
 def log_sink(writer):
