@@ -7,3 +7,26 @@ pendulum-driven cart on a floor with Coulomb friction (Sec. 4.2).
 """
 
 __version__ = "0.1.0"
+_gl_default = None  # the MUJOCO_GL value set by _default_gl (None: the user's own, or unset)
+
+
+def _default_gl() -> None:
+    """Headless OpenGL by default: MuJoCo and dm_control read MUJOCO_GL once, at import,
+    so it is set here, before either is imported: EGL, else OSMesa where EGL is missing.
+    An existing MUJOCO_GL is kept; :func:`umsnn_mj.viz.gl.select_backend` does the full
+    check (and the one-line error naming what to install) when something renders."""
+    import os
+    import sys
+
+    if "MUJOCO_GL" in os.environ or not sys.platform.startswith("linux") or "mujoco" in sys.modules:
+        return
+    from umsnn_mj.viz.gl import CANDIDATES, _library_present
+
+    for name in CANDIDATES:
+        if _library_present(name):
+            global _gl_default
+            os.environ["MUJOCO_GL"] = _gl_default = name
+            return
+
+
+_default_gl()

@@ -104,7 +104,9 @@ def select_backend(*, probe: bool = True) -> str:
     if _chosen is not None:
         return _chosen
     env = os.environ.get("MUJOCO_GL", "").strip().lower()
-    if env:
+    import umsnn_mj
+
+    if env and env != umsnn_mj._gl_default:  # the user's choice; ours is checked below
         _chosen = env
         return env
     if platform.system() != "Linux":
