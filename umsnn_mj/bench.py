@@ -17,7 +17,7 @@ import mujoco
 
 from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
-from umsnn_mj.sim.run import log_sink
+from umsnn_mj.sim.run import simulate_logged
 from umsnn_mj.sim.runner import build_model, simulate
 
 
@@ -31,11 +31,9 @@ def _bare(model, n: int) -> float:
 
 
 def bench_plant(plant: str, *, steps: int = 20_000, repeats: int = 3, fast: bool = True) -> dict:
-    from umsnn_mj.log import LogWriter
-
     cfg = get_preset(plant)
     cfg = apply_overrides(cfg, [f"sim.duration={steps * cfg.sim.control_period}"])
-    model = build_model(cfg)
+    model, xml = build_model(cfg, return_xml=True)
     simulate(apply_overrides(cfg, ["sim.duration=0.01"]), model=model, fast=fast)  # warm-up
     bare = loop = logged = total = float("inf")
     for _ in range(repeats):  # best of: the machine may be shared
@@ -44,10 +42,7 @@ def bench_plant(plant: str, *, steps: int = 20_000, repeats: int = 3, fast: bool
         loop = min(loop, r.extra["loop_seconds"])
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            with LogWriter(os.path.join(tmp, "log.mcap"), n_alpha=len(cfg.params.alpha()),
-                           config=cfg.to_dict()) as w:
-                r = simulate(cfg, model=model, sink=log_sink(w), fast=fast)
-                w.finish({"n_steps": r.n_steps})
+            r = simulate_logged(cfg, os.path.join(tmp, "log.mcap"), model=model, xml=xml)
             total = min(total, time.perf_counter() - t0)
             logged = min(logged, r.extra["loop_seconds"])
     us = 1e6 / steps

@@ -21,13 +21,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _plant_arg(p: argparse.ArgumentParser, *, default=None, nargs=None) -> None:
-    kw = dict(choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}")
-    if nargs:
-        kw["nargs"] = nargs
-    if default is not None:
-        kw["default"] = default
-    p.add_argument("plant", **kw)
+def _plant_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("plant", choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}")
 
 
 def build_parser() -> argparse.ArgumentParser:

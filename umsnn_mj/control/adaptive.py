@@ -28,8 +28,7 @@ Choices the paper leaves open (each a ControllerConfig field, defaults documente
   * eq (34) is written with the unknown true alpha (alpha_tilde = alpha_hat - alpha).
     Without it we realise -Gamma' alpha_tilde as a leakage towards the anchor
     alpha_hat(0): alpha_hat_dot = -Gamma' (alpha_hat - alpha_hat(0)) - Gamma Y_c delta_c
-    (sigma-modification). ``alpha_law="true-alpha"`` is not offered: the controller
-    never sees the true parameters;
+    (sigma-modification): the controller never sees the true parameters;
   * the projection's case labels in eqs (28)/(40e) contradict the proof of
     Corollary 1: the printed law subtracts the projection term when
     delta_n W_hat^T phi <= 0 (pushing inwards), the proof when it is > 0

@@ -27,9 +27,6 @@ class Plant:
     labels: tuple[str, str]  # human names of q_c, q_n
     units: tuple[str, str]
 
-    def default_params(self):
-        return self.params_cls()
-
     def load_model(self, params=None, **kw):
         return self.module.load_model(params, **kw)
 

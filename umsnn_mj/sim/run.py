@@ -64,11 +64,27 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
+def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | None = None,
+                    progress: bool = False) -> Rollout:
+    """Simulate ``cfg`` with every control step written to the MCAP log at ``path``:
+    metadata ``config`` (the resolved config, flat, plus package versions), the MJCF
+    attached, and a ``status`` record saying how the run ended."""
+    from umsnn_mj.log import LogWriter
+
+    if model is None or xml is None:
+        model, xml = build_model(cfg, return_xml=True)
+    meta = {**cfg.to_dict(), "versions": versions()}  # flat: RunLog.config["plant"], ["preset"], ...
+    with LogWriter(str(path), n_alpha=len(cfg.params.alpha()), config=meta,
+                   attachments={f"{cfg.plant}.xml": xml.encode()}) as writer:
+        rollout = simulate(cfg, progress=progress, model=model, sink=log_sink(writer))
+        writer.finish({"diverged": rollout.diverged, "reason": rollout.reason,
+                       "t_diverged": rollout.t_diverged, "n_steps": rollout.n_steps})
+    return rollout
+
+
 def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool = True,
                log: bool = True) -> tuple[Path, Rollout, dict]:
     """Simulate ``cfg`` and write the run directory; returns (dir, rollout, metrics)."""
-    from umsnn_mj.log import LogWriter
-
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
     if run_dir.exists():
         raise ConfigError(f"output directory {run_dir} exists: choose another --out")
@@ -77,21 +93,12 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
     if partial.exists():
         shutil.rmtree(partial)
     partial.mkdir(parents=True)
-    config = cfg.to_dict()
-    meta = {**config, "versions": versions()}  # flat: RunLog.config["plant"], ["preset"], ...
-    _write_json(partial / "config.json", config)
+    _write_json(partial / "config.json", cfg.to_dict())
     if log:
-        n_alpha = len(cfg.params.alpha())
-        with LogWriter(str(partial / "log.mcap"), n_alpha=n_alpha, config=meta,
-                       attachments={f"{cfg.plant}.xml": xml.encode()}) as writer:
-            rollout = simulate(cfg, progress=progress, model=model,
-                               sink=log_sink(writer))
-            metrics = rollout_metrics(rollout)
-            writer.finish({"diverged": rollout.diverged, "reason": rollout.reason,
-                           "t_diverged": rollout.t_diverged, "n_steps": rollout.n_steps})
+        rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml, progress=progress)
     else:
         rollout = simulate(cfg, progress=progress, model=model)
-        metrics = rollout_metrics(rollout)
+    metrics = rollout_metrics(rollout)
     metrics["reason"] = rollout.reason
     _write_json(partial / "metrics.json", metrics)
     os.replace(partial, run_dir)

@@ -17,6 +17,7 @@ The best candidates and the success rates are also printed.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 
@@ -85,6 +86,20 @@ def candidates(rows: list[dict], man: dict) -> list[dict]:
     return out
 
 
+@contextlib.contextmanager
+def _saved(plt, files: list, path: Path, *args, **kw):
+    """``plt.subplots(*args, **kw)``; on a clean exit lay it out and save it to ``path``
+    (appended to ``files``); always close it."""
+    fig, axes = plt.subplots(*args, **kw)
+    try:
+        yield fig, axes
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        files.append(path)
+    finally:
+        plt.close(fig)
+
+
 def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
     """Write the figures and summary.md of the sweep in ``out``; returns the files written."""
     import matplotlib
@@ -107,25 +122,20 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
 
     # success rate
     succ = {v: sum(not r["diverged"] for r in rs) / len(rs) for v, rs in by_var.items()}
-    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(variants) + 2), 3.2))
-    try:
+    with _saved(plt, files, sdir / "success_rate.png",
+                figsize=(max(4.0, 0.9 * len(variants) + 2), 3.2)) as (fig, ax):
         ax.bar(range(len(variants)), [100 * succ[v] for v in variants], color="tab:green")
         ax.set_xticks(range(len(variants)), variants, rotation=30, ha="right")
         ax.set_ylim(0, 105)
         ax.set_ylabel("did not diverge (%)")
         ax.set_title(f"{man['name']}: success rate")
-        fig.tight_layout()
-        files.append(sdir / "success_rate.png")
-        fig.savefig(files[-1], dpi=110)
-    finally:
-        plt.close(fig)
 
     # metric distributions
     if metrics:
         nc = min(3, len(metrics))
         nr = math.ceil(len(metrics) / nc)
-        fig, axes = plt.subplots(nr, nc, figsize=(4.2 * nc, 3.0 * nr), squeeze=False)
-        try:
+        with _saved(plt, files, sdir / "metrics_boxplot.png", nr, nc,
+                    figsize=(4.2 * nc, 3.0 * nr), squeeze=False) as (fig, axes):
             for ax, m in zip(axes.flat, metrics):
                 data = []
                 for v in variants:
@@ -140,11 +150,6 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
             for ax in list(axes.flat)[len(metrics):]:
                 ax.axis("off")
             fig.suptitle(f"{man['name']}: metrics of the rollouts that did not diverge")
-            fig.tight_layout()
-            files.append(sdir / "metrics_boxplot.png")
-            fig.savefig(files[-1], dpi=110)
-        finally:
-            plt.close(fig)
 
     # heat maps over a 2-D grid
     if len(man["grid"]) == 2 and metrics:
@@ -156,10 +161,10 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
             panels = metrics + (["success"] if any(r["diverged"] for r in rows) else [])
             nc = min(3, len(panels))
             nr = math.ceil(len(panels) / nc)
-            fig, axes = plt.subplots(nr, nc, figsize=(1.0 + 0.75 * len(xs) * nc + 1.2 * nc,
-                                                      0.9 + 0.55 * len(ys) * nr + 0.6 * nr),
-                                     squeeze=False)
-            try:
+            with _saved(plt, files, sdir / f"heatmap_{_safe(v)}.png", nr, nc,
+                        figsize=(1.0 + 0.75 * len(xs) * nc + 1.2 * nc,
+                                 0.9 + 0.55 * len(ys) * nr + 0.6 * nr),
+                        squeeze=False) as (fig, axes):
                 for ax, m in zip(axes.flat, panels):
                     Z = np.full((len(ys), len(xs)), np.nan)
                     bad = np.zeros_like(Z, dtype=bool)
@@ -202,11 +207,6 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
                 notes = (["mean over the draws in a cell"] if man["random"] or man["monte_carlo"]
                          else []) + (["hatched: a rollout diverged"] if bad.any() else [])
                 fig.suptitle(f"{man['name']} / {v}" + (f" ({'; '.join(notes)})" if notes else ""))
-                fig.tight_layout()
-                files.append(sdir / f"heatmap_{_safe(v)}.png")
-                fig.savefig(files[-1], dpi=110)
-            finally:
-                plt.close(fig)
 
     # tables
     n_total = len(man["jobs"])

@@ -55,7 +55,7 @@ class SweepError(UmsnnError):
 
 def run_rollout(cfg, key: str, *, log_path: str | None = None, return_log: bool = False) -> dict:
     """Simulate ``cfg`` and return its result row (and, with ``return_log``, the MCAP bytes)."""
-    from umsnn_mj.sim.run import log_sink, rollout_metrics, versions
+    from umsnn_mj.sim.run import rollout_metrics, simulate_logged, versions
     from umsnn_mj.sim.runner import build_model, simulate
 
     t0 = time.perf_counter()
@@ -65,18 +65,11 @@ def run_rollout(cfg, key: str, *, log_path: str | None = None, return_log: bool 
     if log_path is not None or return_log:
         import tempfile
 
-        from umsnn_mj.log import LogWriter
-
         tmpdir = tempfile.mkdtemp(prefix="umsnn-sweep-") if return_log else None
         path = os.path.join(tmpdir, f"{key}.mcap") if return_log else log_path
-        meta = {**cfg.to_dict(), "versions": versions()}
         try:
-            with LogWriter(path, n_alpha=len(cfg.params.alpha()), config=meta,
-                           attachments={f"{cfg.plant}.xml": xml.encode()}) as w:
-                r = simulate(cfg, model=model, sink=log_sink(w))
-                t2 = time.perf_counter()
-                w.finish({"diverged": r.diverged, "reason": r.reason, "t_diverged": r.t_diverged,
-                          "n_steps": r.n_steps})
+            r = simulate_logged(cfg, path, model=model, xml=xml)
+            t2 = time.perf_counter()
             if return_log:
                 with open(path, "rb") as f:
                     log_bytes = f.read()
