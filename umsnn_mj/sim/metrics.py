@@ -1,4 +1,10 @@
-"""Metrics of a run, computed from the recorded arrays (a Rollout or a RunLog's topics)."""
+"""Metrics of a run: accumulated online over the full-rate stream (:class:`OnlineMetrics`),
+and the same definitions offline on whole arrays (:func:`compute_metrics`, the readable
+reference that the online figures are tested against).
+
+A run's metrics come from every control step, whatever rate its log is written at;
+they go to ``metrics.json`` and to the log's status record.
+"""
 
 from __future__ import annotations
 
@@ -26,15 +32,21 @@ def _settling_time(t, err, band):
     return float(t[last + 1]) if last + 1 < len(t) else None
 
 
+def joint_names(plant: str) -> tuple[str, str]:
+    return ("q1", "q2") if plant == "manipulator" else ("theta", "x")
+
+
 def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float,
-                    diverged: bool = False, t_diverged: float | None = None) -> dict:
+                    diverged: bool = False, t_diverged: float | None = None,
+                    tau_alarm: float | None = None) -> dict:
     """RMS/IAE/max error per joint after ``settle_time``, settling time into ``band``,
-    torque min/max and total variation, cart displacement and mean speed, divergence."""
+    torque min/max and total variation, the first time |tau| exceeds ``tau_alarm``, the NN's
+    relative error, cart displacement and mean speed, divergence."""
     t = topics["/state"]["t"]
     e = topics["/errors"]["q_tilde"]
     tau = topics["/control"]["tau"]
     q = topics["/state"]["q"]
-    names = ("q1", "q2") if plant == "manipulator" else ("theta", "x")
+    names = joint_names(plant)
     out: dict = {"n_steps": int(len(t)), "t_end": float(t[-1]) if len(t) else 0.0,
                  "diverged": bool(diverged), "t_diverged": t_diverged}
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
@@ -52,6 +64,17 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
     out["tau_min"] = float(finite.min()) if len(finite) else None
     out["tau_max"] = float(finite.max()) if len(finite) else None
     out["tau_total_variation"] = float(np.sum(np.abs(np.diff(finite)))) if len(finite) > 1 else 0.0
+    if tau_alarm is not None:
+        over = np.nonzero(np.abs(tau) > tau_alarm)[0]
+        out["t_tau_alarm"] = float(t[over[0]]) if len(over) else None
+    nn = topics.get("/nn")
+    out["nn_rel_error"] = None
+    if nn is not None and len(nn["chi"]):
+        chi, hat = nn["chi"], nn["chi_hat"]
+        ok = np.isfinite(chi) & np.isfinite(hat)
+        den = float(np.sum(chi[ok] ** 2))
+        if den > 0:
+            out["nn_rel_error"] = float(np.sqrt(np.sum((chi[ok] - hat[ok]) ** 2) / den))
     if plant == "vibro-cart" and len(t):
         disp = float(q[-1, 1] - q[0, 1])
         out["cart_displacement"] = disp
@@ -60,6 +83,105 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
     out["settle_time"] = settle_time
     out["band"] = band
     return out
+
+
+class OnlineMetrics:
+    """The metrics of :func:`compute_metrics`, accumulated chunk by chunk in O(1) memory.
+
+    ``update(k0, ...)`` takes the full-rate arrays of control steps k0 .. k0+n-1 (in
+    order, no gaps; row k at t = k dt); ``result()`` gives what compute_metrics gives on
+    the whole arrays (equal to ~1e-15 relative: only the order of the sums differs).
+    """
+
+    def __init__(self, *, plant: str, dt: float, settle_time: float, band: float,
+                 tau_alarm: float | None = None):
+        self.plant, self.dt, self.settle_time, self.band = plant, float(dt), settle_time, band
+        self.tau_alarm = tau_alarm
+        self.n = 0
+        self.sq = np.zeros(2)  # sums over t >= settle_time: e^2, |e|, and max |e|
+        self.ab = np.zeros(2)
+        self.mx = np.zeros(2)
+        self.n_after = 0
+        self.last_out = [-1, -1]  # last step with |e| > band (-1: none yet)
+        self.tau_min = self.tau_max = self.tau_last = None
+        self.tau_tv = 0.0
+        self.t_alarm = None
+        self.t_first = self.t_last = 0.0
+        self.q_first = self.q_last = None
+        self.chi2 = self.err2 = 0.0
+
+    def update(self, k0: int, t, q, q_tilde, tau, chi=None, chi_hat=None) -> None:
+        n = len(t)
+        if n == 0:
+            return
+        if k0 != self.n:
+            raise ValueError(f"metrics: chunk starts at step {k0}, expected {self.n}")
+        m = t >= self.settle_time
+        if m.any():
+            e = q_tilde[m]
+            self.sq += np.sum(e * e, axis=0)
+            self.ab += np.sum(np.abs(e), axis=0)
+            self.mx = np.maximum(self.mx, np.max(np.abs(e), axis=0))
+            self.n_after += int(m.sum())
+        for j in range(2):
+            outside = np.nonzero(np.abs(q_tilde[:, j]) > self.band)[0]
+            if len(outside):
+                self.last_out[j] = k0 + int(outside[-1])
+        finite = tau[np.isfinite(tau)]
+        if len(finite):
+            lo, hi = float(finite.min()), float(finite.max())
+            self.tau_min = lo if self.tau_min is None else min(self.tau_min, lo)
+            self.tau_max = hi if self.tau_max is None else max(self.tau_max, hi)
+            if self.tau_last is not None:
+                self.tau_tv += abs(float(finite[0]) - self.tau_last)
+            self.tau_tv += float(np.sum(np.abs(np.diff(finite))))
+            self.tau_last = float(finite[-1])
+        if self.tau_alarm is not None and self.t_alarm is None:
+            over = np.nonzero(np.abs(tau) > self.tau_alarm)[0]
+            if len(over):
+                self.t_alarm = float(t[over[0]])
+        if self.q_first is None:
+            self.q_first, self.t_first = np.array(q[0], dtype=float), float(t[0])
+        self.q_last, self.t_last = np.array(q[-1], dtype=float), float(t[-1])
+        if chi is not None:
+            ok = np.isfinite(chi) & np.isfinite(chi_hat)
+            self.chi2 += float(np.sum(chi[ok] ** 2))
+            self.err2 += float(np.sum((chi[ok] - chi_hat[ok]) ** 2))
+        self.n += n
+
+    def result(self, *, diverged: bool = False, t_diverged: float | None = None) -> dict:
+        n = self.n
+        dt = self.dt if n > 1 else 0.0  # compute_metrics' t[1] - t[0]
+        out: dict = {"n_steps": n, "t_end": self.t_last, "diverged": bool(diverged),
+                     "t_diverged": t_diverged}
+        for j, nm in enumerate(joint_names(self.plant)):
+            if self.n_after:
+                out[f"rms_{nm}"] = float(np.sqrt(self.sq[j] / self.n_after))
+                out[f"iae_{nm}"] = float(self.ab[j] * dt)
+                out[f"max_{nm}"] = float(self.mx[j])
+            else:
+                out[f"rms_{nm}"] = out[f"iae_{nm}"] = out[f"max_{nm}"] = None
+            last = self.last_out[j]
+            if not n:
+                settle = None
+            elif last < 0:
+                settle = self.t_first
+            else:
+                settle = float((last + 1) * self.dt) if last + 1 < n else None  # t[last + 1]
+            out[f"settling_time_{nm}"] = settle
+        out["tau_min"], out["tau_max"] = self.tau_min, self.tau_max
+        out["tau_total_variation"] = self.tau_tv
+        if self.tau_alarm is not None:
+            out["t_tau_alarm"] = self.t_alarm
+        out["nn_rel_error"] = float(np.sqrt(self.err2 / self.chi2)) if self.chi2 > 0 else None
+        if self.plant == "vibro-cart" and n:
+            disp = float(self.q_last[1] - self.q_first[1])
+            out["cart_displacement"] = disp
+            span = self.t_last - self.t_first + dt
+            out["cart_mean_speed"] = disp / span if span > 0 else 0.0
+        out["settle_time"] = self.settle_time
+        out["band"] = self.band
+        return out
 
 
 def claims_table(metrics: dict, plant: str) -> list[tuple[str, str, str]]:
