@@ -33,14 +33,19 @@ The file is written as ``path + ".partial"`` and renamed to ``path`` only by
 
 from __future__ import annotations
 
+import errno
+import functools
 import json
 import math
 import os
+import queue
 import struct
+import threading
 import zlib
 from collections.abc import Mapping
 from typing import Any
 
+import numba
 import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -123,6 +128,40 @@ def _plain(v: Any, where: str, nonfinite: str) -> Any:
     raise ConfigError(f"{where} is a {type(v).__name__}, not JSON-serializable; use dict/list/str/number")
 
 
+# ---------------------------------------------------------------------------- compiled encoder
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_records(rows, template, src, dst, nbytes, lt_off, seq_off, seq0, out):
+    """Every Message record of ``rows`` (one step per row, column 0 = t) into ``out``: the
+    step's template bytes, per topic its sequence number and log/publish time, then each run
+    of doubles: ``nbytes[j]`` bytes from byte ``src[j]`` of the row to byte ``dst[j]`` of the
+    step's records. Without the GIL."""
+    n = rows.shape[0]
+    size = template.shape[0]
+    rb = rows.view(np.uint8)  # (n, 8 W): the rows' bytes
+    for i in range(n):
+        base = i * size
+        for b in range(size):
+            out[base + b] = template[b]
+        lt = np.uint64(np.rint(rows[i, 0] * 1e9))
+        for m in range(len(lt_off)):
+            o = base + lt_off[m]
+            for b in range(8):
+                byte = np.uint8((lt >> np.uint64(8 * b)) & np.uint64(0xFF))
+                out[o + b] = byte
+                out[o + 8 + b] = byte
+            seq = (seq0[m] + i) & 0xFFFFFFFF
+            o = base + seq_off[m]
+            for b in range(4):
+                out[o + b] = np.uint8((seq >> (8 * b)) & 0xFF)
+        for j in range(len(src)):
+            o = base + dst[j]
+            s0 = src[j]
+            for b in range(nbytes[j]):
+                out[o + b] = rb[i, s0 + b]
+
+
 # ---------------------------------------------------------------------------- containers
 
 
@@ -144,22 +183,64 @@ def _channels_by_first_message(channel: np.ndarray) -> tuple[list[int], list[int
     return ids, [int(counts[c]) for c in ids], lut[channel]
 
 
+class _File:
+    """An unbuffered file that knows its position: every record reaches the OS at once, so
+    after a failed write (a full disk, a file size limit) the file can be cut back to the
+    end of the last whole record."""
+
+    def __init__(self, path: str):
+        self._f = open(path, "wb", buffering=0)
+        self.pos = 0
+
+    def write(self, data) -> None:
+        view = memoryview(data).cast("B")
+        while len(view):
+            n = self._f.write(view)
+            if not n:  # a short write of nothing: the OS has no room
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            self.pos += n
+            view = view[n:]
+
+    def tell(self) -> int:
+        return self.pos
+
+    def truncate(self, size: int) -> None:
+        os.ftruncate(self._f.fileno(), size)
+        os.lseek(self._f.fileno(), size, os.SEEK_SET)
+        self.pos = size
+
+    def flush(self) -> None:
+        pass
+
+    def fileno(self) -> int:
+        return self._f.fileno()
+
+    def close(self) -> None:
+        self._f.close()
+
+
 class _NumpyContainer:
     """MCAP writer that takes Message records as whole numpy byte blocks.
 
     Mirrors :class:`mcap.writer.Writer` (chunked, all indexes, statistics, summary
     offsets, summary CRC, no data-section CRC) decision for decision, so both give
     the same bytes; only the per-message Python work is replaced by array operations.
+
+    A write that fails (``OSError``: no space, file too large) marks the container
+    ``failed``; :meth:`recover` then cuts the file back to the end of the last whole
+    chunk (``good_end``), whose messages the statistics and indexes describe, so a
+    summary can still be written after it.
     """
 
-    def __init__(self, stream, *, compression: str, chunk_size: int):
+    def __init__(self, stream: _File, *, compression: str, chunk_size: int):
         self._s = stream
+        self.good_end = 0  # file offset after the last whole record group (chunk + indexes)
+        self.failed: BaseException | None = None
         self._compression = compression
         self._chunk_size = chunk_size
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
-        self._prefix = bytearray()  # Schema/Channel records waiting in the open chunk
-        self._pieces: list = []  # Message record bytes in the open chunk
+        self._pieces: list = []  # record bytes in the open chunk, in order (Schema, Channel, Message)
         self._index: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (channel, log_time, offset)
         self._count = 0  # bytes in the open chunk
         self._nmsg = 0
@@ -170,39 +251,55 @@ class _NumpyContainer:
                                  chunk_count=0, message_count=0, metadata_count=0,
                                  message_start_time=0, message_end_time=0, schema_count=0)
 
-    def start(self, library: str) -> None:
-        self._s.write(MAGIC)
-        self._s.write(_record(Header(profile="", library=library)))
+    def _write(self, data) -> None:
+        try:
+            self._s.write(data)
+        except OSError as exc:
+            self.failed = exc
+            raise
 
-    def register(self, topic: str, schema_name: str, schema_data: bytes) -> int:
+    def start(self, library: str) -> None:
+        self._write(MAGIC + _record(Header(profile="", library=library)))
+        self.good_end = self._s.tell()
+
+    def register(self, topic: str, schema_name: str, schema_data: bytes,
+                 schema_encoding: str = proto.SCHEMA_ENCODING,
+                 message_encoding: str = proto.MESSAGE_ENCODING) -> int:
         sid = len(self._schemas) + 1
-        schema = Schema(id=sid, name=schema_name, encoding=proto.SCHEMA_ENCODING, data=schema_data)
+        schema = Schema(id=sid, name=schema_name, encoding=schema_encoding, data=schema_data)
         self._schemas[sid] = schema
         self._stats.schema_count += 1
-        self._prefix += _record(schema)
         cid = len(self._channels) + 1
-        channel = Channel(id=cid, topic=topic, message_encoding=proto.MESSAGE_ENCODING,
+        channel = Channel(id=cid, topic=topic, message_encoding=message_encoding,
                           schema_id=sid, metadata={})
         self._channels[cid] = channel
         self._stats.channel_count += 1
-        self._prefix += _record(channel)
-        self._count = len(self._prefix)
+        # as the mcap Writer: both records go into the open chunk, in order, and may close it
+        for rec in (_record(schema), _record(channel)):
+            self._pieces.append(rec)
+            self._count += len(rec)
+            if self._count > self._chunk_size:
+                self._finalize_chunk()
         return cid
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         rec = _record(Metadata(name=name, metadata=data))
-        self._metadata_indexes.append(MetadataIndex(offset=self._s.tell(), length=len(rec), name=name))
+        offset = self._s.tell()
+        self._write(rec)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
         self._stats.metadata_count += 1
-        self._s.write(rec)
+        self.good_end = self._s.tell()
 
     def add_attachment(self, name: str, media_type: str, data: bytes) -> None:
         att = Attachment(create_time=0, log_time=0, name=name, media_type=media_type, data=data)
         rec = _record(att)
+        offset = self._s.tell()
+        self._write(rec)
         self._attachment_indexes.append(AttachmentIndex(
-            offset=self._s.tell(), length=len(rec), create_time=0, log_time=0,
+            offset=offset, length=len(rec), create_time=0, log_time=0,
             data_size=len(data), name=name, media_type=media_type))
         self._stats.attachment_count += 1
-        self._s.write(rec)
+        self.good_end = self._s.tell()
 
     def add_records(self, raw: np.ndarray, channel: np.ndarray, log_time: np.ndarray,
                     size: np.ndarray) -> None:
@@ -211,15 +308,8 @@ class _NumpyContainer:
         n = len(size)
         if n == 0:
             return
-        st = self._stats
-        lo, hi = int(log_time.min()), int(log_time.max())
-        st.message_start_time = lo if st.message_count == 0 else min(lo, st.message_start_time)
-        st.message_end_time = max(hi, st.message_end_time)
-        st.message_count += n
-        ids, counts, _ = _channels_by_first_message(channel)
-        for cid, count in zip(ids, counts):  # dict order = order of each channel's first message
-            st.channel_message_counts[cid] = st.channel_message_counts.get(cid, 0) + count
-
+        if self.failed is not None:
+            raise self.failed
         ends = np.cumsum(size, dtype=np.int64)
         starts = ends - size
         i = 0
@@ -241,7 +331,7 @@ class _NumpyContainer:
     def _finalize_chunk(self) -> None:
         if self._nmsg == 0:
             return
-        pieces = [bytes(self._prefix), *self._pieces]
+        pieces = list(self._pieces)
         size = self._count
         crc = 0
         for piece in pieces:
@@ -253,18 +343,18 @@ class _NumpyContainer:
         log_time = np.concatenate([t for _, t, _ in self._index])
         offset = np.concatenate([o for _, _, o in self._index])
         start_time, end_time = int(log_time.min()), int(log_time.max())
+        ids, counts, rank = _channels_by_first_message(channel)
         # Chunk record (as mcap.records.Chunk.write), written without joining the data.
         comp = self._compression.encode()
         body = 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + stored
         head = struct.pack("<BQQQQI", Opcode.CHUNK, body, start_time, end_time, size, crc)
         head += struct.pack("<I", len(comp)) + comp + struct.pack("<Q", stored)
         chunk_start = self._s.tell()
-        self._s.write(head)
+        self._write(head)
         for piece in pieces:
-            self._s.write(piece)
+            self._write(piece)
         chunk_length = 9 + body
         # MessageIndex records, channels in order of their first message in the chunk.
-        ids, counts, rank = _channels_by_first_message(channel)
         order = np.argsort(rank, kind="stable")  # radix sort of small ints: messages by channel
         entries = np.empty(len(order), dtype=[("t", "<u8"), ("o", "<u8")])
         entries["t"] = log_time[order]
@@ -278,20 +368,32 @@ class _NumpyContainer:
                       entries[k:k + m].tobytes()]
             pos += 15 + 16 * m
             k += m
-        self._s.write(b"".join(parts))
-        self._s.flush()  # a killed process keeps every finished chunk
+        self._write(b"".join(parts))  # unbuffered: a killed process keeps every finished chunk
+        self.good_end = self._s.tell()
+        st = self._stats  # statistics count whole chunks only (what the file holds)
+        st.message_start_time = start_time if st.message_count == 0 else min(start_time, st.message_start_time)
+        st.message_end_time = max(end_time, st.message_end_time)
+        st.message_count += len(channel)
+        for cid, count in zip(ids, counts):  # dict order = order of each channel's first message
+            st.channel_message_counts[cid] = st.channel_message_counts.get(cid, 0) + count
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start_time, message_end_time=end_time,
             chunk_start_offset=chunk_start, chunk_length=chunk_length, message_index_offsets=offsets,
             message_index_length=pos, compression=self._compression,
             compressed_size=stored, uncompressed_size=size))
         self._stats.chunk_count += 1
-        self._prefix = bytearray()
         self._pieces, self._index, self._count, self._nmsg = [], [], 0, 0
+
+    def recover(self) -> None:
+        """After a failed write: cut the file back to the last whole chunk, drop the open one
+        (the summary still lists every schema and channel)."""
+        self._s.truncate(self.good_end)
+        self._pieces, self._index, self._count, self._nmsg = [], [], 0, 0
+        self.failed = None
 
     def finish(self) -> None:
         self._finalize_chunk()
-        self._s.write(_record(DataEnd(data_section_crc=0)))
+        self._write(_record(DataEnd(data_section_crc=0)))
         summary_start = self._s.tell()
         b = RecordBuilder()
         groups: list[SummaryOffset] = []
@@ -315,10 +417,8 @@ class _NumpyContainer:
         summary = b.end()
         crc = zlib.crc32(summary)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
-        self._s.write(summary)
-        self._s.write(_record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
-                                     summary_crc=crc)))
-        self._s.write(MAGIC)
+        self._write(summary + _record(Footer(summary_start=summary_start,
+                                             summary_offset_start=offset_start, summary_crc=crc)) + MAGIC)
 
 
 class _McapWriterContainer:
@@ -333,9 +433,11 @@ class _McapWriterContainer:
     def start(self, library: str) -> None:
         self._w.start(profile="", library=library)
 
-    def register(self, topic: str, schema_name: str, schema_data: bytes) -> int:
-        sid = self._w.register_schema(name=schema_name, encoding=proto.SCHEMA_ENCODING, data=schema_data)
-        return self._w.register_channel(topic=topic, message_encoding=proto.MESSAGE_ENCODING, schema_id=sid)
+    def register(self, topic: str, schema_name: str, schema_data: bytes,
+                 schema_encoding: str = proto.SCHEMA_ENCODING,
+                 message_encoding: str = proto.MESSAGE_ENCODING) -> int:
+        sid = self._w.register_schema(name=schema_name, encoding=schema_encoding, data=schema_data)
+        return self._w.register_channel(topic=topic, message_encoding=message_encoding, schema_id=sid)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._w.add_metadata(name, data)
@@ -370,9 +472,19 @@ class LogWriter:
       chunk_size: uncompressed bytes per chunk (a killed run loses at most one chunk).
       backend: ``"numpy"`` (fast) or ``"mcap"`` (the mcap package's Writer); same bytes.
 
-    Status metadata: :meth:`finish` writes ``{"finished": True, **status}``;
-    :meth:`close` without finish writes ``{"finished": False}`` (and the exception,
-    when leaving a ``with`` block by one). NaN/Inf in status become strings.
+    Status metadata: :meth:`finish` writes ``{"finished": True, **status}`` (a status
+    may say ``"finished": False`` itself, e.g. a run stopped early); :meth:`close`
+    without finish writes ``{"finished": False}`` (and the exception, when leaving a
+    ``with`` block by one). NaN/Inf in status become strings.
+
+    Besides the fixed topics, :meth:`add_channel` registers any channel (e.g. Foxglove's
+    scene schemas) and :meth:`write_messages` writes its messages.
+
+    A failed write (no space left, file size limit): the error propagates from the
+    write call and later calls raise it again; :meth:`finish` / :meth:`close` then cut
+    the file back to its last whole chunk and still write the summary after it
+    (:attr:`summary_written` says whether that worked; if not, the file is the data
+    up to the last whole chunk, readable by ``read_log`` as incomplete).
     """
 
     def __init__(self, path: str | os.PathLike, *, n_alpha: int, config: Mapping,
@@ -407,7 +519,9 @@ class LogWriter:
         self.n_messages = dict.fromkeys(TOPICS, 0)
         self._closed = False
 
-        self._stream = open(self.partial_path, "wb")
+        self._stream = _File(self.partial_path) if backend == "numpy" else open(self.partial_path, "wb")
+        self._extra_seq: dict[str, int] = {}
+        self.summary_written = False
         try:
             cls = _NumpyContainer if backend == "numpy" else _McapWriterContainer
             self._c = cls(self._stream, compression=compression, chunk_size=chunk_size)
@@ -430,6 +544,45 @@ class LogWriter:
         if media_type is None:
             media_type = _MEDIA_TYPES.get(os.path.splitext(name)[1].lower(), "application/octet-stream")
         self._c.add_attachment(name, media_type, bytes(data))
+
+    def add_channel(self, topic: str, *, schema_name: str, schema_data: bytes,
+                    schema_encoding: str = "protobuf", message_encoding: str = "protobuf") -> int:
+        """Register a channel beyond the fixed topics; returns its id."""
+        self._check_open()
+        if topic in self._cid:
+            raise ValueError(f"channel {topic!r} is already registered")
+        cid = self._c.register(topic, schema_name, bytes(schema_data), schema_encoding, message_encoding)
+        self._cid[topic] = cid
+        self._extra_seq[topic] = 0
+        return cid
+
+    def write_messages(self, topic: str, log_time: np.ndarray, payloads) -> None:
+        """Messages of a channel added with :meth:`add_channel`: ``log_time`` (N,) integer ns,
+        ``payloads`` N byte strings (already encoded in the channel's message encoding)."""
+        self._check_open()
+        if topic not in self._extra_seq:
+            raise ValueError(f"unknown channel {topic!r}: register it with add_channel first")
+        lt = np.asarray(log_time, dtype=np.uint64).reshape(-1)
+        payloads = [bytes(p) for p in payloads]
+        if len(payloads) != len(lt):
+            raise ValueError(f"{topic}: {len(lt)} log times but {len(payloads)} payloads")
+        if not len(lt):
+            return
+        cid, seq0 = self._cid[topic], self._extra_seq[topic]
+        if self.backend == "numpy":
+            head = struct.Struct("<BQHIQQ")
+            parts = []
+            for i, (t, data) in enumerate(zip(lt.tolist(), payloads)):
+                parts.append(head.pack(Opcode.MESSAGE, _MESSAGE_HEADER + len(data), cid,
+                                       (seq0 + i) & 0xFFFFFFFF, t, t))
+                parts.append(data)
+            raw = np.frombuffer(b"".join(parts), dtype=np.uint8)
+            size = np.array([9 + _MESSAGE_HEADER + len(d) for d in payloads], dtype=np.int64)
+            self._c.add_records(raw, np.full(len(lt), cid, dtype=np.uint16), lt, size)
+        else:
+            self._c.add_messages((cid, t, d, (seq0 + i) & 0xFFFFFFFF)
+                                 for i, (t, d) in enumerate(zip(lt.tolist(), payloads)))
+        self._extra_seq[topic] += len(lt)
 
     def write_steps(self, t: np.ndarray, data: Mapping[str, Mapping[str, np.ndarray]]) -> None:
         """Write N control steps: ``t`` (N,) seconds; ``data[topic][field]`` (N,) or (N, k).
@@ -503,6 +656,74 @@ class LogWriter:
             self._rows[topics] = (dtype, np.frombuffer(template.tobytes(), dtype=np.uint8))
         return self._rows[topics]
 
+    def write_rows(self, rows: np.ndarray, cols: Mapping[tuple[str, str], slice]) -> None:
+        """Write N control steps given as the runner's record rows: ``rows`` (N, W) float64,
+        column 0 the time t, ``cols[(topic, field)]`` the columns of each field. The same
+        bytes as :meth:`write_steps` of the same values, encoded by a compiled loop that
+        does not hold the GIL (the writer thread and the simulation then run side by side).
+        """
+        self._check_open()
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        if rows.ndim != 2:
+            raise ValueError(f"rows must have shape (N, W), got {rows.shape}")
+        n = len(rows)
+        if n == 0:
+            return
+        t = rows[:, 0]
+        if not np.all(np.isfinite(t)) or t.min() < 0.0:
+            raise ValueError("t must be finite and >= 0 (log_time is t in unsigned ns)")
+        if self.backend != "numpy":
+            views = {tp: {f.name: rows[:, cols[(tp, f.name)]] if f.repeated else rows[:, cols[(tp, f.name)].start]
+                          for f in self._codecs[tp].fields} for tp in TOPICS}
+            self.write_steps(t, views)
+            return
+        plan = self._rows_plan(cols)
+        template, src, dst, nbytes, lt_off, seq_off, channels, sizes = plan
+        seq0 = np.array([self._seq[tp] for tp in TOPICS], dtype=np.int64)
+        raw = np.empty(n * len(template), dtype=np.uint8)
+        _fill_records(rows, template, src, dst, nbytes, lt_off, seq_off, seq0, raw)
+        log_time = np.rint(t * 1e9).astype(np.uint64)
+        m = len(TOPICS)
+        self._c.add_records(raw, np.tile(channels, n), np.repeat(log_time, m), np.tile(sizes, n))
+        for topic in TOPICS:
+            self._seq[topic] += n
+            self.n_messages[topic] += n
+
+    def _rows_plan(self, cols):
+        """Per layout: the step template and where each double goes (built once)."""
+        key = tuple(sorted((k, (v.start, v.stop)) for k, v in cols.items()))
+        plan = self._rows.get(("rows", key))
+        if plan is not None:
+            return plan
+        topics = tuple(TOPICS)
+        dtype, template = self._row_layout(topics)
+        src, dst, nbytes, lt_off, seq_off = [], [], [], [], []
+        for topic in topics:
+            base = dtype.fields[topic][1]
+            rec = dtype[topic]
+            msg = base + rec.fields["msg"][1]
+            lt_off.append(base + rec.fields["lt"][1])
+            seq_off.append(base + rec.fields["seq"][1])
+            mdt = self._codecs[topic].dtype
+            src.append(0)  # t: column 0, byte 0 of the row
+            dst.append(msg + mdt.fields["t"][1])
+            nbytes.append(8)
+            for f in self._codecs[topic].fields:  # a field's doubles are contiguous in both
+                sl = cols[(topic, f.name)]
+                if sl.stop - sl.start != f.size:
+                    raise ValueError(f"{topic} {f.name}: {sl.stop - sl.start} columns, expected {f.size}")
+                src.append(8 * sl.start)
+                dst.append(msg + mdt.fields[f.name][1])
+                nbytes.append(8 * f.size)
+        plan = (np.ascontiguousarray(template), np.array(src, dtype=np.int64),
+                np.array(dst, dtype=np.int64), np.array(nbytes, dtype=np.int64),
+                np.array(lt_off, dtype=np.int64),
+                np.array(seq_off, dtype=np.int64),
+                np.array([self._cid[tp] for tp in topics], dtype=np.uint16),
+                np.array([9 + _MESSAGE_HEADER + self._codecs[tp].size for tp in topics], dtype=np.int64))
+        self._rows[("rows", key)] = plan
+        return plan
+
     def _write_numpy(self, topics, t, log_time, values):
         self._c.add_records(*self._encode_records(topics, t, log_time, values))
 
@@ -554,10 +775,29 @@ class LogWriter:
         if not self._closed:
             self._end(to_json({"finished": False}, what="status"))
 
+    @property
+    def failed(self) -> BaseException | None:
+        """The write error that stopped this log, if any."""
+        return getattr(self._c, "failed", None)
+
     def _end(self, status_json: str) -> None:
+        c = self._c
         try:
-            self._c.add_metadata(STATUS_METADATA, {JSON_KEY: status_json})
-            self._c.finish()
+            status_written = False
+            for _ in range(2):  # a second try without the open chunk, which the first could not fit
+                try:
+                    if isinstance(c, _NumpyContainer) and c.failed is not None:
+                        c.recover()
+                    if not status_written:
+                        c.add_metadata(STATUS_METADATA, {JSON_KEY: status_json})
+                        status_written = True
+                    c.finish()
+                    self.summary_written = True
+                    break
+                except OSError:
+                    if not isinstance(c, _NumpyContainer):
+                        raise
+                    c.recover()  # what stays: every whole chunk (and the status, if it fit)
             self._stream.flush()
             os.fsync(self._stream.fileno())
         finally:
@@ -584,3 +824,75 @@ class LogWriter:
         else:
             error = f"{exc_type.__name__}: {exc}".splitlines()[0] if str(exc) else exc_type.__name__
             self._end(to_json({"finished": False, "error": error}, what="status", nonfinite="string"))
+
+
+class BackgroundWriter:
+    """A :class:`LogWriter` fed through a bounded queue and written on a thread of its own.
+
+    Encoding, lz4 and the file writes run beside the simulation (the compiled loop
+    releases the GIL), in the order the calls were made, so the file's bytes are those
+    of the same calls made directly. ``max_queue`` bounds the memory held by pending
+    calls: a full queue makes the caller wait. An error on the thread (e.g. no space
+    left) is raised by the next call of the caller, and by :meth:`finish`.
+
+    The arrays handed to :meth:`write_steps` / :meth:`write_messages` are used later, on
+    the thread: pass arrays nobody modifies afterwards (copies).
+    """
+
+    def __init__(self, writer: LogWriter, *, max_queue: int = 4):
+        self.writer = writer
+        self.error: BaseException | None = None
+        self._q: queue.Queue = queue.Queue(maxsize=max(1, int(max_queue)))
+        self._thread = threading.Thread(target=self._run, name="umsnn-log-writer", daemon=True)
+        self._thread.start()
+
+    @property
+    def path(self) -> str:
+        return self.writer.path
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is None:
+                return
+            if self.error is None:
+                method, args = item
+                try:
+                    method(*args)
+                except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+                    self.error = exc
+
+    def _put(self, method, *args) -> None:
+        if self.error is not None:
+            raise self.error
+        if not self._thread.is_alive():
+            raise RuntimeError("the log writer thread has stopped")
+        self._q.put((method, args))
+
+    def write_steps(self, t, data) -> None:
+        self._put(self.writer.write_steps, t, data)
+
+    def write_rows(self, rows, cols) -> None:
+        self._put(self.writer.write_rows, rows, cols)
+
+    def write_messages(self, topic, log_time, payloads) -> None:
+        self._put(self.writer.write_messages, topic, log_time, payloads)
+
+    def add_channel(self, topic: str, **kw) -> None:
+        self._put(functools.partial(self.writer.add_channel, topic, **kw))
+
+    def drain(self) -> None:
+        """Wait until every queued call is written (the thread then ends)."""
+        if self._thread.is_alive():
+            self._q.put(None)
+            self._thread.join()
+
+    def finish(self, status: Mapping | None = None) -> None:
+        """Drain, then :meth:`LogWriter.finish` (also after an error: the file is cut back to
+        its last whole chunk and summarised; see LogWriter)."""
+        self.drain()
+        self.writer.finish(status)
+
+    def close(self) -> None:
+        self.drain()
+        self.writer.close()
