@@ -27,7 +27,7 @@ CASES = [
 @pytest.mark.parametrize("plant,preset,extra", CASES)
 def test_fast_matches_plain(plant, preset, extra):
     cfg = apply_overrides(get_preset(plant, preset), ["sim.duration=0.4", *extra])
-    a, b = simulate(cfg, fast=True), simulate(cfg, fast=False)
+    a, b = simulate(cfg, fast=True, keep=True), simulate(cfg, fast=False, keep=True)
     assert a.extra["fast"] and not b.extra["fast"]
     assert a.n_steps == b.n_steps and a.diverged == b.diverged and a.reason == b.reason
     for topic in a.topics:
@@ -40,13 +40,13 @@ def test_fast_matches_plain(plant, preset, extra):
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_fast_detects_divergence_like_plain(plant):
     cfg = get_preset(plant, "paper-literal")
-    a, b = simulate(cfg, fast=True), simulate(cfg, fast=False)
+    a, b = simulate(cfg, fast=True, keep=True), simulate(cfg, fast=False, keep=True)
     assert a.diverged and a.n_steps == b.n_steps and a.reason == b.reason and a.t_diverged == b.t_diverged
 
 
 def test_fast_state_bound_like_plain():
     cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=1", "sim.state_max=0.2"])
-    a, b = simulate(cfg, fast=True), simulate(cfg, fast=False)
+    a, b = simulate(cfg, fast=True, keep=True), simulate(cfg, fast=False, keep=True)
     assert a.diverged and "state_max" in a.reason
     assert (a.n_steps, a.reason, a.t_diverged) == (b.n_steps, b.reason, b.t_diverged)
 

@@ -37,7 +37,7 @@ def test_cart_default_moves_forward():
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_paper_literal_diverges_early_and_says_why(plant):
-    r = simulate(get_preset(plant, "paper-literal"))
+    r = simulate(get_preset(plant, "paper-literal"), keep=True)
     assert r.diverged
     assert r.t_diverged < 0.1  # s: the literal law blows up within milliseconds
     assert "tau" in r.reason or "state" in r.reason or "acceleration" in r.reason
@@ -49,7 +49,7 @@ def test_paper_literal_diverges_early_and_says_why(plant):
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_same_config_same_results(plant):
     cfg = short(plant, duration=0.3)
-    a, b = simulate(cfg), simulate(cfg)
+    a, b = simulate(cfg, keep=True), simulate(cfg, keep=True)
     for topic in a.topics:
         for k in a.topics[topic]:
             np.testing.assert_array_equal(a.topics[topic][k], b.topics[topic][k])
@@ -57,7 +57,7 @@ def test_same_config_same_results(plant):
 
 def test_control_period_is_integer_steps():
     cfg = short("manipulator", "default", "sim.control_every=2", "sim.timestep=5e-4", duration=0.2)
-    r = simulate(cfg)
+    r = simulate(cfg, keep=True)
     assert r.n_steps == 200
     np.testing.assert_allclose(np.diff(r.t), 1e-3)
     with pytest.raises(ConfigError):
@@ -74,7 +74,7 @@ def test_model_error_changes_plant_not_controller():
     base = short("manipulator", duration=0.5)
     err = apply_overrides(base, ["model_error_pct.m2=20"])
     assert err.true_params().m2 == pytest.approx(2.4) and err.params.m2 == 2.0
-    a, b = simulate(base), simulate(err)
+    a, b = simulate(base, keep=True), simulate(err, keep=True)
     np.testing.assert_array_equal(a.topics["/reference"]["q_d"], b.topics["/reference"]["q_d"])
     assert np.abs(a.topics["/state"]["q"] - b.topics["/state"]["q"]).max() > 0
 
@@ -110,20 +110,20 @@ def test_unknown_preset():
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_dm_control_path_matches_runner(plant):
     cfg = short(plant, duration=0.2)
-    env, policy = make_env(cfg), ControllerPolicy(cfg)
+    env, policy = make_env(cfg), ControllerPolicy(cfg, record=True)
     ts = env.reset()
     qs = [ts.observation["q"]]
     while not ts.last():
         ts = env.step(policy(ts))
         qs.append(ts.observation["q"])
-    r = simulate(cfg, fast=False)  # the policy runs the readable law: bit-identical
+    r = simulate(cfg, fast=False, keep=True)  # the policy runs the readable law: bit-identical
     q = r.topics["/state"]["q"]
     np.testing.assert_array_equal(np.array(qs)[: len(q)], q)
     np.testing.assert_array_equal(np.array(policy.outputs[: len(q)]), r.topics["/control"]["tau"])
 
 
 def test_theorem1_preset_runs():
-    r = simulate(short("manipulator", "theorem1", duration=2.0))
+    r = simulate(short("manipulator", "theorem1", duration=2.0), keep=True)
     assert not r.diverged
     assert np.any(r.topics["/adaptation"]["kappa"] > 0)  # kappa adapts only under Theorem 1
 
@@ -137,7 +137,7 @@ def test_printed_reference_step_is_what_breaks_the_default():
 def test_nothing_in_the_law_steers_q2():
     """Deviation: tau_n acts through delta_c only. If q2d is not the zero-dynamics response
     (here: eq 51 without the disturbance), q2 drifts and the loop eventually blows up."""
-    r = simulate(short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0))
+    r = simulate(short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0), keep=True)
     e2 = np.abs(r.topics["/errors"]["q_tilde"][:, 1])
     assert e2.max() > 0.5  # rad; with the disturbance in q2d it stays below 0.06
     assert r.diverged  # measured: |tau| > 1e4 N m at t = 4.97 s

@@ -22,7 +22,8 @@ from dm_control.suite import base
 
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
-from umsnn_mj.sim.runner import build_controller, build_model, build_reference
+from umsnn_mj.sim.reference import reference_stream
+from umsnn_mj.sim.runner import build_controller, build_model
 
 
 class TrackingTask(base.Task):
@@ -73,24 +74,26 @@ def make_env(cfg: RunConfig) -> control.Environment:
 class ControllerPolicy:
     """The adaptive NN controller as a dm_control policy: TimeStep -> action (shape (1,))."""
 
-    def __init__(self, cfg: RunConfig):
+    def __init__(self, cfg: RunConfig, *, record: bool = False):
         self.cfg = cfg
-        n = int(round(cfg.sim.duration / cfg.sim.control_period))
-        self.ref = build_reference(cfg, np.arange(n + 1) * cfg.sim.control_period)
+        self.record = record  # keep every torque in .outputs (memory grows with the episode)
         self.reset()
 
     def reset(self):
         self.controller = build_controller(self.cfg)
+        self.ref = reference_stream(self.cfg)  # generated as the episode goes, like the runner's
         self.k = 0
-        self.outputs = []
+        self.outputs = [] if self.record else None
 
     def __call__(self, timestep) -> np.ndarray:
         if timestep.first():
             self.reset()
-        k = min(self.k, len(self.ref.t) - 1)
+        k = self.k
+        row = self.ref.sample(k)
         q, qd = timestep.observation["q"], timestep.observation["qdot"]
-        out = self.controller.step(k * self.cfg.sim.control_period, q, qd, self.ref.q_d[k],
-                                   self.ref.qdot_d[k], self.ref.qddot_d[k])
-        self.outputs.append(out.tau)
+        out = self.controller.step(k * self.cfg.sim.control_period, q, qd, row[0:2], row[2:4],
+                                   row[4:6])
+        if self.outputs is not None:
+            self.outputs.append(out.tau)
         self.k += 1
         return np.array([out.tau])

@@ -10,7 +10,7 @@ Layouts:
   gains  G_* indices below (ControllerConfig packed by :func:`pack_gains`);
   state  [eta, kappa, alpha_hat (p), alpha_anchor (p), W_hat (k)];
   plant  true parameters for chi (diagnosis only) and tau_d (see :func:`pack_plant`);
-  rec    one row per control step, columns as in :func:`umsnn_mj.sim.runner.layout`.
+  rec    one row per control step of the chunk, columns as in :func:`umsnn_mj.sim.runner.layout`.
 """
 
 from __future__ import annotations
@@ -63,14 +63,14 @@ def pack_state(ctrl) -> np.ndarray:
     return np.concatenate(([s.eta, s.kappa], s.alpha_hat, s.alpha_anchor, s.W_hat))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _sgn(x, g):
     if g[G_TANH] > 0.5:
         return np.tanh(x / g[G_EPS])
     return np.sign(x)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _regressor(plant, q, qd, rho, rhod, gm, Y):
     """Y_c of plants.manipulator.regressor_c / plants.vibro_cart.regressor_c."""
     if plant == 0:
@@ -88,7 +88,7 @@ def _regressor(plant, q, qd, rho, rhod, gm, Y):
         Y[3] = qd[0]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _chi(plant, q, qd, rho, rhod, p):
     """chi of plants.*.chi (the passive row, true model; diagnosis only)."""
     if plant == 0:
@@ -104,7 +104,7 @@ def _chi(plant, q, qd, rho, rhod, p):
             + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1]))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def check_state(qpos, qvel, qadr, vadr, state_max):
     """The runner's post-step check: NONFINITE_STATE, STATE_BOUND or OK."""
     for i in range(qpos.shape[0]):
@@ -119,12 +119,19 @@ def check_state(qpos, qvel, qadr, vadr, state_max):
     return OK
 
 
-@numba.njit(cache=True)
-def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec):
+def work_size(n_alpha: int, n_nodes: int) -> int:
+    """Length of the scratch array control_step works in (no allocation per step)."""
+    return 14 + n_alpha + n_nodes
+
+
+@numba.njit(cache=True, nogil=True)
+def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres, st, p, r, w):
     """One control step of Theorem 1/2 (see adaptive.AdaptiveNNController.step).
 
-    Returns a state code (the state left by the previous physics steps) without recording,
-    else records step k and returns OK or a torque code."""
+    ``ref`` is this step's reference row (q_d, qdot_d, qddot_d), ``r`` its record row,
+    ``w`` scratch (:func:`work_size`). Returns a state code (the state left by the
+    previous physics steps) without recording, else records the step into ``r`` and
+    returns OK or a torque code."""
     if k > 0:
         code = check_state(qpos, qvel, qadr, vadr, g[G_STATE_MAX])
         if code != OK:
@@ -132,25 +139,21 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     plant = int(g[G_PLANT])
     na = 5 if plant == 0 else 4
     nk = centres.shape[0]
-    q = np.empty(2)
-    qd = np.empty(2)
+    q, qd, qt, qdt = w[0:2], w[2:4], w[4:6], w[6:8]
+    rho, rhod, delta = w[8:10], w[10:12], w[12:14]
+    Y = w[14:14 + na]
+    phi = w[14 + na:14 + na + nk]
     for i in range(2):
         q[i] = qpos[qadr[i]]
         qd[i] = qvel[vadr[i]]
-    lam = np.array([g[G_LC], g[G_LN]])
-    qt = np.empty(2)
-    qdt = np.empty(2)
-    rho = np.empty(2)
-    rhod = np.empty(2)
-    delta = np.empty(2)
     for i in range(2):  # eqs 17, 19, 20
-        qt[i] = q[i] - ref[k, i]
-        qdt[i] = qd[i] - ref[k, 2 + i]
-        rho[i] = ref[k, 2 + i] - lam[i] * qt[i]
-        rhod[i] = ref[k, 4 + i] - lam[i] * qdt[i]
+        lam = g[G_LC] if i == 0 else g[G_LN]
+        qt[i] = q[i] - ref[i]
+        qdt[i] = qd[i] - ref[2 + i]
+        rho[i] = ref[2 + i] - lam * qt[i]
+        rhod[i] = ref[4 + i] - lam * qdt[i]
         delta[i] = qd[i] - rho[i]
     dc, dn = delta[0], delta[1]
-    Y = np.zeros(na)
     _regressor(plant, q, qd, rho, rhod, g[G_GMODEL], Y)
     for i in range(na):
         Y[i] *= g[G_YSIGN]
@@ -171,15 +174,14 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
         tau_n = -s * abs(dn) * abs(eta) - g[G_K2] * s * abs(dn)
     tau = tau_c + tau_n
     chi_hat = 0.0
-    phi = np.zeros(nk)
     use_nn = g[G_USE_NN] > 0.5
     if use_nn:  # eqs 10, 11
         for j in range(nk):
             d2 = 0.0
             for i in range(2):
                 d2 += (centres[j, i] - qt[i]) ** 2 + (centres[j, 2 + i] - qdt[i]) ** 2
-                d2 += (centres[j, 4 + i] - ref[k, i]) ** 2 + (centres[j, 6 + i] - ref[k, 2 + i]) ** 2
-                d2 += (centres[j, 8 + i] - ref[k, 4 + i]) ** 2
+                d2 += (centres[j, 4 + i] - ref[i]) ** 2 + (centres[j, 6 + i] - ref[2 + i]) ** 2
+                d2 += (centres[j, 8 + i] - ref[4 + i]) ** 2
             phi[j] = np.exp(-d2 / (2.0 * g[G_WIDTH] * g[G_WIDTH]))
             chi_hat += W[j] * phi[j]
     theorem = int(g[G_THEOREM])
@@ -233,11 +235,10 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
         td0 = p[-3] * s
         td1 = p[-2] * s
     # record (layout of runner.layout)
-    r = rec[k]
     r[0] = t
     r[1], r[2], r[3], r[4] = q[0], q[1], qd[0], qd[1]
     for i in range(6):
-        r[5 + i] = ref[k, i]
+        r[5 + i] = ref[i]
     r[11], r[12], r[13], r[14], r[15], r[16] = qt[0], qt[1], qdt[0], qdt[1], delta[0], delta[1]
     r[17], r[18], r[19], r[20] = tau, tau_c, tau_n, xi
     ww = 0.0
@@ -289,15 +290,18 @@ def _mj_step_cfunc():
 MJ_STEP = _mj_step_cfunc()
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
-              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec):
-    """Control steps k0 .. k1-1 with their physics, all compiled. Returns (k, code): code OK
-    and k = k1 when the chunk ran through; else the step count recorded so far and why it
-    stopped (a torque code after recording step k-1, a state or BAD_QACC code after its physics)."""
+              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w):
+    """Control steps k0 .. k1-1 with their physics, all compiled, without the GIL (a log
+    writer thread runs meanwhile). ``ref`` and ``rec`` hold this chunk's rows (row j is
+    step k0 + j). Returns (k, code): code OK and k = k1 when the chunk ran through; else
+    the step count done so far and why it stopped (a torque code after recording step
+    k-1, a state or BAD_QACC code after its physics)."""
     for k in range(k0, k1):
-        code = control_step(k, k * dt_c, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
-                            st, p, rec)
+        j = k - k0
+        code = control_step(k, k * dt_c, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref[j], g, centres,
+                            st, p, rec[j], w)
         if code == NONFINITE_STATE or code == STATE_BOUND:
             return k, code
         if code != OK:

@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
+import types
 import typing
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,9 +40,10 @@ class SimConfig:
     state_max: float = 1e3  # |q| or |qdot| beyond this stops the run as diverged
     settle_time: float = 4.0  # s, metrics after this window (the paper: "after about 4 s")
     band: float = 0.05  # rad (or m), settling band for the settling-time metric
+    tau_alarm: float = 60.0  # N m, metric t_tau_alarm = first time |tau| exceeds this (run goes on)
 
     def __post_init__(self) -> None:
-        for name in ("duration", "timestep", "tau_max", "state_max", "band"):
+        for name in ("duration", "timestep", "tau_max", "state_max", "band", "tau_alarm"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"sim.{name} = {v!r}: must be a finite number > 0")
@@ -57,6 +60,26 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class LogConfig:
+    """What the MCAP log keeps. Metrics always come from every control step."""
+
+    rate_hz: typing.Union[float, typing.Literal["full"]] = 1000.0  # Hz, exact samples; "full" = every control step
+
+    def __post_init__(self) -> None:
+        r = self.rate_hz
+        if r != "full" and (isinstance(r, bool) or not isinstance(r, (int, float))
+                            or not math.isfinite(r) or r <= 0):
+            raise ConfigError(f"log.rate_hz = {r!r}: a rate in Hz > 0, or full (every control step)")
+
+    def stride(self, control_period: float) -> int:
+        """Control steps per logged sample: every stride-th step (k % stride == 0) is logged.
+        The nearest integer to control rate / rate_hz, at least 1."""
+        if self.rate_hz == "full":
+            return 1
+        return max(1, int(round(1.0 / (self.rate_hz * control_period))))
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """Everything that fixes a run."""
 
@@ -70,6 +93,7 @@ class RunConfig:
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     reference: Any = field(default_factory=ManipulatorReferenceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    log: LogConfig = field(default_factory=LogConfig)
     q0: tuple[float, float] = (0.09, -0.09)
     qd0: tuple[float, float] = (0.0, 0.0)
     mjcf: str = ""  # path of a user MJCF for the plant ("" = the shipped model); params still apply
@@ -125,12 +149,14 @@ def from_dict(d: dict) -> RunConfig:
     plant = d.get("plant", "manipulator")
     pl = get_plant(plant)
     ref_cls = ManipulatorReferenceConfig if plant == "manipulator" else CartReferenceConfig
-    kw = {k: v for k, v in d.items() if k != "versions"}  # a log's metadata also holds versions
+    kw = {k: v for k, v in d.items() if k not in ("versions", "sampling")}  # a log's metadata also
+    # holds the package versions and how it was sampled
     kw["params"] = _build(pl.params_cls, d.get("params", {}), "params")
     kw["controller"] = _build(ControllerConfig, d.get("controller", {}), "controller")
     kw["reference"] = _build(ref_cls, d.get("reference", {}), "reference")
     kw["sim"] = _build(SimConfig, d.get("sim", {}), "sim")
     kw["baseline"] = _build(BaselineConfig, d.get("baseline", {}), "baseline")
+    kw["log"] = _build(LogConfig, d.get("log", {}), "log")
     for k in ("q0", "qd0"):
         if k in kw:
             kw[k] = tuple(kw[k])
@@ -160,6 +186,14 @@ def _build(cls, values: dict, prefix: str):
 def _coerce(value, hint, key: str):
     """Convert a parsed value (str from --set, or JSON) to the field's type, or raise ConfigError."""
     origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):  # the first member the value converts to
+        errors = []
+        for member in typing.get_args(hint):
+            try:
+                return _coerce(value, member, key)
+            except ConfigError as exc:
+                errors.append(str(exc).split(": ", 1)[-1])
+        raise ConfigError(f"{key} = {value!r}: {' or '.join(errors)}")
     if origin is typing.Literal:
         allowed = typing.get_args(hint)
         for a in allowed:
@@ -211,7 +245,8 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
     d = cfg.to_dict()
     top_hints = _hints(RunConfig)
     sections = {"params": type(cfg.params), "controller": ControllerConfig,
-                "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig}
+                "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig,
+                "log": LogConfig}
     for key, raw in items:
         parts = key.split(".")
         if parts[0] in sections and len(parts) == 2:
@@ -226,8 +261,8 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
         elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law", "mjcf"):
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
-            allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, model_error_pct.*, "
-                       "law, seed, q0, qd0, mjcf")
+            allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, log.*, "
+                       "model_error_pct.*, law, seed, q0, qd0, mjcf")
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)
 

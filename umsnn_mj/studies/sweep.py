@@ -79,7 +79,7 @@ def run_rollout(cfg, key: str, *, log_path: str | None = None, return_log: bool 
     else:
         r = simulate(cfg, model=model)
         t2 = time.perf_counter()
-    metrics = rollout_metrics(r)
+    metrics = dict(rollout_metrics(r))
     t3 = time.perf_counter()
     for k, v in metrics.items():  # JSON has no NaN/Inf
         if isinstance(v, float) and not math.isfinite(v):
