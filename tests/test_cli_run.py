@@ -16,7 +16,8 @@ def test_run_writes_dir_and_log(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "manipulator", "--duration", "0.5", "--out", str(out), "--no-progress",
                  "--set", "controller.K1=3"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "log.mcap", "metrics.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "log.mcap", "metrics.json",
+                                                     "timing.json"]
     cfg = from_dict(json.loads((out / "config.json").read_text()))
     assert cfg.controller.K1 == 3.0 and cfg.sim.duration == 0.5
     log = read_log(out / "log.mcap")

@@ -43,17 +43,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. controller.K1=3, params.a2=0, sim.timestep=1e-4")
     p.add_argument("--duration", type=float, help="simulated seconds (sim.duration)")
+    p.add_argument("--log-rate", metavar="HZ",
+                   help="samples per second in the log (log.rate_hz; default 1000; 'full' = every "
+                        "control step); metrics always use every step")
     p.add_argument("--seed", type=int, help="seed (recorded; used by randomised studies)")
-    p.add_argument("--out", help="run directory (default runs/<timestamp>-<plant>-<preset>)")
+    p.add_argument("--out", help="run directory (default runs/<timestamp>-<plant>-<preset>; "
+                                 "'.partial' while running, '.incomplete' if stopped early)")
     p.add_argument("--mjcf", help="run on your own MJCF of the plant (same joint/body names)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
-    p = sub.add_parser("bench", help="closed loop with logging vs bare mj_step, per plant")
-    p.add_argument("--steps", type=int, default=20_000, help="physics steps per measurement")
+    p = sub.add_parser("bench", help="step cost vs bare mj_step, whole runs' memory and start-up, sweeps")
+    p.add_argument("--steps", type=int, default=50_000, help="physics steps per measurement")
     p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
+    p.add_argument("--no-runs", action="store_true",
+                   help="skip the whole-run lines (peak RSS, time to first step, log size)")
+    p.add_argument("--long-arm", type=float, default=300.0, help="s, the long arm run (short: 10 s)")
+    p.add_argument("--long-cart", type=float, default=20.0, help="s, the long cart run (short: 1 s)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep line (all cores vs one)")
-    p.add_argument("--sweep-rollouts", type=int, default=None, help="rollouts per sweep measurement")
-    p.add_argument("--sweep-duration", type=float, default=20.0, help="seconds per sweep rollout")
+    p.add_argument("--sweep-rollouts", type=int, default=8, help="rollouts per sweep measurement")
+    p.add_argument("--sweep-duration", type=float, default=60.0, help="seconds per sweep rollout")
     p = sub.add_parser("sweep", help="run a study (grid, random, Monte-Carlo, variants) from a TOML spec")
     p.add_argument("spec", help="TOML spec (see README, 'Sweep specs')")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -134,11 +142,12 @@ def _dispatch(args) -> int:
             args.overrides.append(f"mjcf={args.mjcf}")
         return run_cli(plant=args.plant, preset=args.preset, overrides=args.overrides,
                        duration=args.duration, seed=args.seed, out=args.out,
-                       progress=not args.no_progress, video=args.video)
+                       progress=not args.no_progress, video=args.video, log_rate=args.log_rate)
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
 
-        rc = bench_cli(steps=args.steps, plain=args.plain)
+        rc = bench_cli(steps=args.steps, plain=args.plain, processes=not args.no_runs,
+                       long={"manipulator": args.long_arm, "vibro-cart": args.long_cart})
         if not args.no_sweep:
             from umsnn_mj.studies.sweep import bench_sweep
 

@@ -1,24 +1,52 @@
-"""``umsnn-mj run``: one closed-loop run written to a run directory.
+"""``umsnn-mj run``: one closed-loop run written to a run directory, for a run of any length.
 
-runs/<timestamp>-<plant>-<preset>/ holds log.mcap (every control step), config.json
-(the resolved config) and metrics.json. The directory is built as ``<name>.partial``
-and renamed when complete, so a killed run never looks like a finished one.
+``runs/<timestamp>-<plant>-<preset>/`` (or ``--out``) holds ``log.mcap`` (exact samples at
+``log.rate_hz``, default 1 kHz), ``config.json`` (the resolved config), ``metrics.json``
+(from every control step) and ``timing.json`` (wall-clock figures of this execution;
+the only file that differs between two runs of the same config).
+
+The folder's name says what it holds:
+
+* ``<name>.partial`` while the run is going (or after a ``kill -9``);
+* ``<name>`` when the run reached its end or diverged (its outcome is final);
+* ``<name>.incomplete`` when something stopped it early: SIGINT, SIGTERM or SIGHUP
+  (the current chunk is finished first), a full disk, a file size limit, an error.
+  The log is still a valid MCAP file (or, if not even its summary fit on the disk,
+  every whole chunk readable with ``read_log``) and metrics.json covers the steps
+  done; the log's status record says ``{"finished": false, "stopped_by": ..., "t": ...}``.
+
+A run never overwrites or deletes an earlier one: if any of the three names exists,
+it refuses with one line.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
+import errno
 import json
 import os
 import shutil
+import signal
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
 
-from umsnn_mj.errors import ConfigError
+from umsnn_mj.errors import ConfigError, UmsnnError
 from umsnn_mj.sim.config import RunConfig
-from umsnn_mj.sim.metrics import compute_metrics
-from umsnn_mj.sim.runner import Rollout, build_model, simulate
+from umsnn_mj.sim.runner import Rollout, Simulation, build_model, n_control_steps
+
+SUFFIX_PARTIAL = ".partial"
+SUFFIX_INCOMPLETE = ".incomplete"
+SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}  # 128 + the signal's number
+
+
+class RunStoppedError(UmsnnError):
+    """A run stopped early by a resource or an error; its data so far was kept."""
+
+    exit_code = 1
 
 
 def versions() -> dict:
@@ -38,20 +66,183 @@ def versions() -> dict:
 
 
 def rollout_metrics(r: Rollout) -> dict:
-    s = r.config.sim
-    return compute_metrics(r.topics, plant=r.config.plant, settle_time=s.settle_time, band=s.band,
-                           diverged=r.diverged, t_diverged=r.t_diverged)
+    """The run's metrics (computed online from every control step)."""
+    return r.metrics
 
 
-def log_sink(writer):
-    """A runner sink that hands recorded chunks to a LogWriter (t goes separately)."""
+# --- the log -----------------------------------------------------------------------------------
+
+def log_sink(writer, stride: int):
+    """A runner sink that hands every ``stride``-th step (k % stride == 0, exact samples) to a
+    LogWriter or BackgroundWriter, as copies (the runner reuses its buffer)."""
 
     def sink(chunk):
-        writer.write_steps(chunk["/state"]["t"],
-                           {tp: {k: v for k, v in d.items() if k != "t"} for tp, d in chunk.items()})
+        rows = chunk.sampled(stride)
+        if len(rows):
+            writer.write_rows(rows.copy(), chunk.cols)
 
     return sink
 
+
+def sampling(cfg: RunConfig) -> dict:
+    """How the log samples the run (stored in its config metadata as ``sampling``)."""
+    dt = cfg.sim.control_period
+    stride = cfg.log.stride(dt)
+    return {"stride": stride, "rate_hz": 1.0 / (stride * dt), "control_period": dt,
+            "requested_rate_hz": cfg.log.rate_hz}
+
+
+def log_bytes_per_sample(n_alpha: int) -> int:
+    """An upper bound of the log's bytes per logged step: every topic's Message record
+    and its MessageIndex entry, uncompressed (lz4 makes it about 0.6 of this)."""
+    from umsnn_mj.log import proto
+    from umsnn_mj.log.schema import TOPICS
+
+    return sum(9 + 22 + proto.TopicCodec(tp, n_alpha).size + 16 for tp in TOPICS)
+
+
+def estimate_log_bytes(cfg: RunConfig) -> tuple[int, int]:
+    """(bytes, samples): an upper bound of the log's size for ``cfg`` and its sample count."""
+    stride = cfg.log.stride(cfg.sim.control_period)
+    n_samples = -(-n_control_steps(cfg) // stride)
+    return n_samples * log_bytes_per_sample(len(cfg.params.alpha())) + 64 * 1024, n_samples
+
+
+def _fmt_bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if abs(n) < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} PB"
+
+
+def _existing_parent(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_log_space(cfg: RunConfig, folder: Path) -> None:
+    """Refuse (ConfigError) a log that would not fit the free space where it is to be written."""
+    need, n_samples = estimate_log_bytes(cfg)
+    free = shutil.disk_usage(_existing_parent(folder)).free
+    if need <= free:
+        return
+    s = sampling(cfg)
+    fit = max(free * 0.5, 0) / max(need, 1) * s["rate_hz"]
+    hint = f"--log-rate {fit:.3g}" if fit >= 1e-3 else "a shorter --duration"
+    raise ConfigError(f"the log needs up to {_fmt_bytes(need)} ({n_samples} samples at "
+                      f"{s['rate_hz']:g} Hz) but {_existing_parent(folder)} has {_fmt_bytes(free)} "
+                      f"free: use {hint} (or --out on a larger disk)")
+
+
+def status_record(rollout: Rollout, t: float) -> dict:
+    """The log's ``status`` metadata: how the run ended, when, and its metrics."""
+    return {"finished": rollout.finished, "stopped_by": rollout.stopped_by, "t": t,
+            "error": rollout.error, "diverged": rollout.diverged, "reason": rollout.reason,
+            "t_diverged": rollout.t_diverged, "n_steps": rollout.n_steps,
+            "metrics": rollout.metrics}
+
+
+def _describe(exc: BaseException) -> tuple[str, str]:
+    """(stopped_by, one-line message) for an exception that ended a run."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "SIGINT", "interrupted"
+    if isinstance(exc, MemoryError):
+        return "MemoryError", "out of memory (MemoryError)"
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "ENOSPC", "no space left on the device (ENOSPC)"
+    if isinstance(exc, OSError) and exc.errno == errno.EFBIG:
+        return "EFBIG", "the file size limit was reached (EFBIG, ulimit -f)"
+    text = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
+    return "error", text
+
+
+def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | None = None,
+                    progress: bool = False, stop=None, sinks=(), background: bool = True,
+                    sim: Simulation | None = None) -> Rollout:
+    """Simulate ``cfg`` with its log written to ``path`` (MCAP, every ``log.rate_hz`` sample):
+    metadata ``config`` (the resolved config, flat, plus package versions and ``sampling``),
+    the MJCF attached, and a ``status`` record saying how the run ended, with its metrics.
+
+    The log is written on a background thread (``background=False``: in the loop). Whatever
+    ends the run (its end, a divergence, ``stop()``, an exception), the log is finished and
+    valid; an exception is raised again afterwards, with ``.rollout`` (the steps done) and
+    ``.stopped_by`` attached."""
+    from umsnn_mj.log import LogWriter
+    from umsnn_mj.log.writer import BackgroundWriter
+
+    if model is None or xml is None:
+        model, xml = build_model(cfg, return_xml=True)
+    sim = sim if sim is not None else Simulation(cfg, model=model)
+    meta = {**cfg.to_dict(), "versions": versions(), "sampling": sampling(cfg)}
+    writer = LogWriter(str(path), n_alpha=len(cfg.params.alpha()), config=meta,
+                       attachments={f"{cfg.plant}.xml": xml.encode()})
+    out = BackgroundWriter(writer) if background else writer
+    stride = cfg.log.stride(cfg.sim.control_period)
+    try:
+        rollout = sim.run(sinks=[log_sink(out, stride), *sinks], progress=progress, stop=stop)
+        if background:
+            out.drain()
+            if out.error is not None:
+                raise out.error
+    except BaseException as exc:
+        stopped_by, text = _describe(exc)
+        rollout = sim.result(stopped_by=stopped_by, error=text)
+        try:
+            out.finish(status_record(rollout, sim.t))
+        except OSError:
+            pass  # nothing more can be written; the file holds its whole chunks
+        exc.rollout, exc.stopped_by = rollout, stopped_by
+        raise
+    out.finish(status_record(rollout, sim.t))
+    return rollout
+
+
+# --- stopping on signals ---------------------------------------------------------------------
+
+class StopFlag:
+    """``stop()`` for :meth:`Simulation.run`: the name of the first signal received, or None."""
+
+    def __init__(self):
+        self.reason: str | None = None
+
+    def __call__(self) -> str | None:
+        return self.reason
+
+
+@contextlib.contextmanager
+def stop_on_signals(signals=("SIGINT", "SIGTERM", "SIGHUP")):
+    """While inside, SIGINT/SIGTERM/SIGHUP ask the run to stop after its current chunk (a
+    second SIGINT interrupts at once), and SIGXFSZ is ignored so that a file size limit
+    is an error the run handles rather than a kill. Yields the :class:`StopFlag`."""
+    flag = StopFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        if flag.reason is None:
+            flag.reason = name
+        elif name == "SIGINT":
+            raise KeyboardInterrupt
+
+    old = {}
+    names = [s for s in signals if hasattr(signal, s)]
+    for name in names:
+        old[name] = signal.signal(getattr(signal, name), handler)
+    if hasattr(signal, "SIGXFSZ"):
+        old["SIGXFSZ"] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        yield flag
+    finally:
+        for name, h in old.items():
+            signal.signal(getattr(signal, name), h)
+
+
+# --- the run directory -------------------------------------------------------------------------
 
 def default_run_dir(cfg: RunConfig, root: str | Path = "runs") -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -64,48 +255,120 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
-def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | None = None,
-                    progress: bool = False) -> Rollout:
-    """Simulate ``cfg`` with every control step written to the MCAP log at ``path``:
-    metadata ``config`` (the resolved config, flat, plus package versions), the MJCF
-    attached, and a ``status`` record saying how the run ended."""
-    from umsnn_mj.log import LogWriter
+def check_out(run_dir: Path) -> None:
+    """Refuse a run directory whose name (or its partial/incomplete twin) is taken."""
+    for path, what in ((run_dir, "holds a run"),
+                       (run_dir.with_name(run_dir.name + SUFFIX_INCOMPLETE), "holds an incomplete run"),
+                       (run_dir.with_name(run_dir.name + SUFFIX_PARTIAL),
+                        "exists (a run is writing there, or was killed)")):
+        if path.exists():
+            raise ConfigError(f"output directory {path} {what}: choose another --out or remove it")
 
-    if model is None or xml is None:
-        model, xml = build_model(cfg, return_xml=True)
-    meta = {**cfg.to_dict(), "versions": versions()}  # flat: RunLog.config["plant"], ["preset"], ...
-    with LogWriter(str(path), n_alpha=len(cfg.params.alpha()), config=meta,
-                   attachments={f"{cfg.plant}.xml": xml.encode()}) as writer:
-        rollout = simulate(cfg, progress=progress, model=model, sink=log_sink(writer))
-        writer.finish({"diverged": rollout.diverged, "reason": rollout.reason,
-                       "t_diverged": rollout.t_diverged, "n_steps": rollout.n_steps})
-    return rollout
+
+def _make_dir(partial: Path) -> list[Path]:
+    """Create ``partial`` (and its missing parents) and check it can be written; returns the
+    folders created, innermost first."""
+    created = [p for p in (partial, *partial.parents) if not p.exists()]
+    try:
+        partial.mkdir(parents=True)
+        probe = partial / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        _remove_empty(created)
+        raise ConfigError(f"cannot create the output directory {partial}: {exc.strerror or exc}; "
+                          "choose another --out") from None
+    return created
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for p in folders:
+        try:
+            p.rmdir()
+        except OSError:
+            pass
+
+
+def process_age() -> float | None:
+    """Seconds since this process started (Linux /proc; None elsewhere)."""
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return uptime - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool = True,
-               log: bool = True) -> tuple[Path, Rollout, dict]:
-    """Simulate ``cfg`` and write the run directory; returns (dir, rollout, metrics)."""
+               log: bool = True, stop=None) -> tuple[Path, Rollout, dict]:
+    """Simulate ``cfg`` into a run directory (see the module docstring); returns
+    (dir, rollout, metrics). A run stopped by ``stop()`` returns normally (its dir is
+    ``.incomplete``); one stopped by an exception raises :class:`RunStoppedError` (or the
+    exception itself, if it is a bug) after its data is kept."""
+    t_start = time.time()
+    age = process_age()
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
-    if run_dir.exists():
-        raise ConfigError(f"output directory {run_dir} exists: choose another --out")
+    check_out(run_dir)
     model, xml = build_model(cfg, return_xml=True)  # bad MJCF fails here, before any output
-    partial = run_dir.with_name(run_dir.name + ".partial")
-    if partial.exists():
-        shutil.rmtree(partial)
-    partial.mkdir(parents=True)
-    _write_json(partial / "config.json", cfg.to_dict())
+    sim = Simulation(cfg, model=model)
+    partial = run_dir.with_name(run_dir.name + SUFFIX_PARTIAL)
+    created = _make_dir(partial)
     if log:
-        rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml, progress=progress)
-    else:
-        rollout = simulate(cfg, progress=progress, model=model)
-    metrics = rollout_metrics(rollout)
-    metrics["reason"] = rollout.reason
-    _write_json(partial / "metrics.json", metrics)
-    os.replace(partial, run_dir)
-    return run_dir, rollout, metrics
+        try:
+            check_log_space(cfg, run_dir)
+        except ConfigError:
+            _remove_empty(created)
+            raise
+    error = None
+    try:
+        _write_json(partial / "config.json", cfg.to_dict())
+        if log:
+            rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml,
+                                      progress=progress, stop=stop, sim=sim)
+        else:
+            rollout = sim.run(progress=progress, stop=stop)
+    except BaseException as exc:  # noqa: BLE001 - the data is kept, then the error reported
+        error = exc
+        rollout = getattr(exc, "rollout", None) or sim.result(stopped_by=_describe(exc)[0],
+                                                             error=_describe(exc)[1])
+    metrics = rollout.metrics
+    final = run_dir if rollout.finished else run_dir.with_name(run_dir.name + SUFFIX_INCOMPLETE)
+    notes = []
+    for name, obj in (("metrics.json", metrics), ("timing.json", _timing(sim, t_start, age))):
+        try:
+            _write_json(partial / name, obj)
+        except OSError as exc:
+            notes.append(f"{name} not written ({exc.strerror or exc})")
+    os.replace(partial, final)
+    if error is not None:
+        stopped_by, text = _describe(error)
+        if stopped_by == "error" and not isinstance(error, UmsnnError):
+            raise error  # a bug: its traceback, after the data was kept
+        last = ""
+        if log and (final / "log.mcap").is_file():
+            last = f"; the log (whole chunks) is in {final}"
+        msg = (f"run stopped at t = {sim.t:.4g} s: {text}{last}" + ("; " + "; ".join(notes) if notes else ""))
+        err = RunStoppedError(msg)
+        if stopped_by == "SIGINT":
+            err.exit_code = SIGNAL_EXIT["SIGINT"]
+        err.rollout, err.run_dir = rollout, final
+        raise err from None
+    return final, rollout, metrics
 
 
-def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed=None) -> RunConfig:
+def _timing(sim: Simulation, t_start: float, age: float | None) -> dict:
+    """Wall-clock figures of this execution (they vary from run to run; nothing else does)."""
+    first = sim.first_step_wall
+    return {"first_step_after_start_s": (first - t_start + age) if first and age is not None else None,
+            "first_step_after_run_to_dir_s": (first - t_start) if first else None,
+            "loop_s": sim.loop_seconds, "total_s": time.time() - t_start, "fast": sim.fast,
+            "steps": sim.k, "steps_per_s": sim.k / sim.loop_seconds if sim.loop_seconds else None}
+
+
+def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed=None,
+                   log_rate=None) -> RunConfig:
     from umsnn_mj.sim.config import apply_overrides
     from umsnn_mj.sim.presets import get_preset
 
@@ -115,15 +378,20 @@ def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed
         extra.append(f"sim.duration={duration}")
     if seed is not None:
         extra.append(f"seed={seed}")
+    if log_rate is not None:
+        extra.append(f"log.rate_hz={log_rate}")
     return apply_overrides(cfg, extra) if extra else cfg
 
 
-def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video) -> int:
+def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, log_rate=None) -> int:
+    import sys
+
     from umsnn_mj.errors import DivergenceError
     from umsnn_mj.sim.metrics import claims_table
 
-    cfg = resolve_config(plant, preset, overrides, duration=duration, seed=seed)
-    run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress)
+    cfg = resolve_config(plant, preset, overrides, duration=duration, seed=seed, log_rate=log_rate)
+    with stop_on_signals() as flag:
+        run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag)
     rows = claims_table(metrics, cfg.plant)
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
@@ -132,6 +400,10 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video) -
     print(f"  {'claim':<{w0}}  {'paper':<{w1}}  ours")
     for a, b, c in rows:
         print(f"  {a:<{w0}}  {b:<{w1}}  {c}")
+    if rollout.stopped_by:
+        print(f"umsnn-mj run: stopped by {rollout.stopped_by} at t = {rollout.n_steps * cfg.sim.control_period:.4g} s; "
+              f"log and metrics up to there in {run_dir}", file=sys.stderr)
+        return SIGNAL_EXIT.get(rollout.stopped_by, 1)
     if video:
         from umsnn_mj.viz.video import format_render_stats, render_file
 

@@ -3,21 +3,20 @@
 Runs (or reuses) the presets of both plants, plus one run per deviation of the
 default preset reverted to the print ("default minus d"), which shows whether d
 is needed for a claim. Writes ``runs/report/REPORT.md`` with its figures. Every
-number in the report is computed from the MCAP logs (``read_log``), never typed in.
+number in the report is a run's metrics, computed from every control step and stored
+in its log's status record (and metrics.json), never typed in; the figures are drawn
+from the logs.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from umsnn_mj.errors import LogError
 from umsnn_mj.log import read_log
-from umsnn_mj.sim.metrics import compute_metrics
 
 # Deviations of each default preset from the print: name -> overrides that revert it.
 DEVIATIONS = {
@@ -72,39 +71,31 @@ def _ensure(run: ReportRun, root: Path, progress: bool) -> Path:
     """Run unless root/name holds a finished run of exactly this config; return its log path."""
     from umsnn_mj.sim.run import resolve_config, run_to_dir
 
+    import shutil
+
+    from umsnn_mj.sim.run import SUFFIX_INCOMPLETE, SUFFIX_PARTIAL
+
     cfg = resolve_config(run.plant, run.preset, run.overrides)
     d = root / run.name
     log = d / "log.mcap"
     if log.is_file() and (d / "config.json").is_file():
         if json.loads((d / "config.json").read_text()) == cfg.to_dict():
             return log
-    if d.exists():
-        import shutil
-
-        shutil.rmtree(d)
+    # the report's own folder: a stale or unfinished run of an earlier report is replaced
+    for stale in (d, d.with_name(d.name + SUFFIX_INCOMPLETE), d.with_name(d.name + SUFFIX_PARTIAL)):
+        if stale.exists():
+            shutil.rmtree(stale)
     run_to_dir(cfg, out=d, progress=progress)
     return log
 
 
-def nn_relative_error(log) -> float | None:
-    """RMS(chi - chi_hat) / RMS(chi) over the run (1.0: chi_hat explains nothing)."""
-    nn = log.topics.get("/nn")
-    if not nn or len(nn["chi"]) == 0:
-        return None
-    chi, hat = nn["chi"], nn["chi_hat"]
-    ok = np.isfinite(chi) & np.isfinite(hat)
-    den = math.sqrt(float(np.mean(chi[ok] ** 2))) if ok.any() else 0.0
-    return math.sqrt(float(np.mean((chi[ok] - hat[ok]) ** 2))) / den if den > 0 else None
-
-
 def log_metrics(log) -> dict:
-    """Metrics recomputed from a log alone (its config gives the settling window and band)."""
-    sim = log.config.get("sim", {})
-    m = compute_metrics(log.topics, plant=log.plant, settle_time=float(sim.get("settle_time", 4.0)),
-                        band=float(sim.get("band", 0.05)), diverged=bool(log.status.get("diverged")),
-                        t_diverged=log.status.get("t_diverged"))
-    m["nn_rel_error"] = nn_relative_error(log)
-    return m
+    """The run's metrics as its log's status record holds them (computed from every control
+    step, whatever the log's rate)."""
+    m = log.status.get("metrics")
+    if not isinstance(m, dict):
+        raise LogError(f"{log.path}: no metrics in its status record (a log of an older version?)")
+    return dict(m)
 
 
 def _f(x, unit="", spec=".3g"):
