@@ -1,19 +1,35 @@
-"""``umsnn-mj bench``: the closed loop with logging divided by bare ``mj_step``, per plant.
+"""``umsnn-mj bench``: what a step costs, and what a run of any length costs.
 
-Both are timed in this process over the same number of physics steps on the same
-model, after a warm-up (numba's compiled step loads from its cache). "loop" is the
-stepping loop alone (controller, recording, physics); "loop+log" adds handing the
-records to the MCAP writer; "setup" is building the model, the reference and the
-controller. The target of issue 3 is loop+log <= 1.5x bare mj_step.
+Per plant, in this process, over the same number of physics steps on the same model,
+after a warm-up (numba's compiled step loads from its cache), best of ``repeats``:
+
+* ``mj_step``: bare ``mujoco.mj_step`` from Python on the model at rest (the baseline
+  of the ratios, as in 0.1.0);
+* ``replay``: the closed loop's own torques and disturbances replayed open loop in a
+  compiled loop: bare physics along the same trajectory (the solver's work depends on
+  the state; at rest it does less);
+* ``loop``: the closed loop (reference, law, recording, metrics, physics), no log;
+* ``loop+log full`` / ``loop+log default``: the same with the MCAP log of every
+  control step / at the default ``log.rate_hz``, timed until the log is on disk
+  (its writer thread drained and the file closed).
+
+Then, per plant, two real ``umsnn-mj run`` processes, a short and a long one: peak RSS
+(the kernel's ``ru_maxrss`` of the child), the time from the command's start to its
+first control step (from the run's timing.json), and the log's bytes per simulated
+second at the default rate.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 
 import mujoco
+import numpy as np
 
 from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
@@ -30,38 +46,141 @@ def _bare(model, n: int) -> float:
     return time.perf_counter() - t0
 
 
-def bench_plant(plant: str, *, steps: int = 20_000, repeats: int = 3, fast: bool = True) -> dict:
+def _replay_kernel():
+    import numba
+
+    @numba.njit(nogil=True, cache=True)
+    def replay(mj_step, m_ptr, d_ptr, n_sub, ctrl, act, qfrc, v0, v1, tau, dc, dn):
+        for k in range(len(tau)):
+            ctrl[act] = tau[k]
+            qfrc[v0] = -dc[k]
+            qfrc[v1] = -dn[k]
+            for _ in range(n_sub):
+                mj_step(m_ptr, d_ptr)
+
+    return replay
+
+
+def _replay(cfg, model, r) -> float:
+    """Seconds to step ``model`` through rollout ``r``'s torques and disturbances, compiled."""
+    from umsnn_mj.control import fast as fk
+    from umsnn_mj.plants import get_plant
+
+    plant = get_plant(cfg.plant)
+    data = mujoco.MjData(model)
+    qadr, vadr = plant.addresses(model)
+    act = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator)
+    data.qpos[qadr], data.qvel[vadr] = cfg.q0, cfg.qd0
+    mujoco.mj_forward(model, data)
+    tau = np.ascontiguousarray(r.topics["/control"]["tau"])
+    dc = np.ascontiguousarray(r.topics["/disturbance"]["matched"])
+    dn = np.ascontiguousarray(r.topics["/disturbance"]["mismatched"])
+    kernel = _replay_kernel()
+    t0 = time.perf_counter()
+    kernel(fk.MJ_STEP, model._address, data._address, cfg.sim.control_every, data.ctrl, act,
+           data.qfrc_applied, int(vadr[0]), int(vadr[1]), tau, dc, dn)
+    return time.perf_counter() - t0
+
+
+def bench_plant(plant: str, *, steps: int = 50_000, repeats: int = 3, fast: bool = True) -> dict:
     cfg = get_preset(plant)
-    cfg = apply_overrides(cfg, [f"sim.duration={steps * cfg.sim.control_period}"])
+    cfg = apply_overrides(cfg, [f"sim.duration={steps * cfg.sim.timestep}"])
     model, xml = build_model(cfg, return_xml=True)
     simulate(apply_overrides(cfg, ["sim.duration=0.01"]), model=model, fast=fast)  # warm-up
-    bare = loop = logged = total = float("inf")
+    kept = simulate(cfg, model=model, fast=fast, keep=True)
+    if fast:
+        _replay(cfg, model, kept)  # warm-up
+    t = dict.fromkeys(("bare", "replay", "loop", "full", "default", "total"), float("inf"))
+    n_phys = kept.n_steps * cfg.sim.control_every
+    full = apply_overrides(cfg, ["log.rate_hz=full"])
     for _ in range(repeats):  # best of: the machine may be shared
-        bare = min(bare, _bare(model, steps))
-        r = simulate(cfg, model=model, fast=fast)
-        loop = min(loop, r.extra["loop_seconds"])
+        t["bare"] = min(t["bare"], _bare(model, n_phys))
+        if fast:
+            t["replay"] = min(t["replay"], _replay(cfg, model, kept))
+        t["loop"] = min(t["loop"], simulate(cfg, model=model, fast=fast).extra["loop_seconds"])
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            r = simulate_logged(cfg, os.path.join(tmp, "log.mcap"), model=model, xml=xml)
-            total = min(total, time.perf_counter() - t0)
-            logged = min(logged, r.extra["loop_seconds"])
-    us = 1e6 / steps
-    return {"plant": plant, "steps": steps, "fast": fast, "bare_us": bare * us, "loop_us": loop * us,
-            "loop_logged_us": logged * us, "total_us": total * us,
-            "ratio_loop": loop / bare, "ratio_logged": logged / bare, "ratio_total": total / bare}
+            for key, c in (("full", full), ("default", cfg)):
+                path = os.path.join(tmp, f"{key}.mcap")
+                t0 = time.perf_counter()
+                simulate_logged(c, path, model=model, xml=xml)
+                t[key] = min(t[key], time.perf_counter() - t0)
+    us = 1e6 / n_phys
+    out = {"plant": plant, "steps": n_phys, "fast": fast, **{f"{k}_us": v * us for k, v in t.items()
+                                                               if np.isfinite(v)}}
+    for k in ("replay", "loop", "full", "default"):
+        if np.isfinite(t[k]):
+            out[f"ratio_{k}"] = t[k] / t["bare"]
+    if np.isfinite(t["replay"]):
+        out["ratio_loop_replay"] = t["loop"] / t["replay"]
+        out["ratio_full_replay"] = t["full"] / t["replay"]
+        out["ratio_default_replay"] = t["default"] / t["replay"]
+    return out
 
 
-def bench_cli(*, steps: int = 20_000, plain: bool = False) -> int:
+def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
+    """One ``umsnn-mj run`` in a child process: peak RSS, time to first step, log size."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "run")
+        cmd = [sys.executable, "-m", "umsnn_mj.cli", "run", plant, "--duration", str(duration),
+               "--no-progress", "--out", out, *extra]
+        t0 = time.time()
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=cwd)
+        _, status, usage = os.wait4(p.pid, 0)
+        wall = time.time() - t0
+        err = p.stderr.read().decode()
+        p.stderr.close()
+        p.returncode = os.waitstatus_to_exitcode(status)
+        res = {"plant": plant, "duration": duration, "exit": p.returncode, "wall_s": wall,
+               "peak_rss_mb": usage.ru_maxrss / 1024.0, "stderr": err.strip()}
+        run_dir = out if os.path.isdir(out) else out + ".incomplete"
+        if os.path.isdir(run_dir):
+            timing = json.load(open(os.path.join(run_dir, "timing.json")))
+            res["first_step_s"] = timing["first_step_after_start_s"]
+            res["log_bytes"] = os.path.getsize(os.path.join(run_dir, "log.mcap"))
+            res["log_bytes_per_s"] = res["log_bytes"] / duration
+            res["diverged"] = json.load(open(os.path.join(run_dir, "metrics.json")))["diverged"]
+    return res
+
+
+DURATIONS = {"manipulator": (10.0, 300.0), "vibro-cart": (1.0, 20.0)}  # s: short, long
+
+
+def bench_cli(*, steps: int = 50_000, plain: bool = False, processes: bool = True,
+              long: dict | None = None) -> int:
     rows = [bench_plant(p, steps=steps) for p in ("manipulator", "vibro-cart")]
     if plain:
-        rows += [bench_plant(p, steps=steps, fast=False, repeats=1) for p in ("manipulator", "vibro-cart")]
-    print(f"{'plant':<12} {'path':<6} {'steps':>6} {'mj_step':>9} {'loop':>9} {'loop+log':>9} "
-          f"{'run total':>10}   ratios loop / loop+log / total")
+        rows += [bench_plant(p, steps=min(steps, 5000), fast=False, repeats=1)
+                 for p in ("manipulator", "vibro-cart")]
+    print("cost per physics step (best of 3), and ratio to bare mj_step at rest "
+          "[ratio to the replayed physics in brackets]")
+    print(f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>10}{'loop':>16}{'loop+log full':>20}"
+          f"{'loop+log 1 kHz':>20}")
     for r in rows:
-        print(f"{r['plant']:<12} {'numba' if r['fast'] else 'plain':<6} {r['steps']:>6} "
-              f"{r['bare_us']:>6.2f} us {r['loop_us']:>6.2f} us {r['loop_logged_us']:>6.2f} us "
-              f"{r['total_us']:>7.2f} us   {r['ratio_loop']:.2f}x / {r['ratio_logged']:.2f}x / "
-              f"{r['ratio_total']:.2f}x")
-    print("per physics step; target (issue 3): loop+log <= 1.5x bare mj_step; "
-          "'run total' adds setup (model, reference) and closing the log")
+        def cell(k):
+            if f"{k}_us" not in r:
+                return "-"
+            rep = f" [{r[f'ratio_{k}_replay']:.2f}]" if f"ratio_{k}_replay" in r else ""
+            return f"{r[f'{k}_us']:.2f} {r[f'ratio_{k}']:.2f}x{rep}"
+        print(f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
+              f"{(str(round(r['replay_us'], 2)) + ' us') if 'replay_us' in r else '-':>10}"
+              f"{cell('loop'):>16}{cell('full'):>20}{cell('default'):>20}")
+    print("targets (issue 8): arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
+    if processes:
+        long = long or {}
+        print("\nwhole runs (child processes, default preset and log rate):")
+        print(f"{'plant':<12}{'duration':>10}{'wall':>9}{'peak RSS':>11}{'first step':>12}"
+              f"{'log':>11}{'log/sim s':>12}")
+        for plant, (short, lng) in DURATIONS.items():
+            res = [run_process(plant, d) for d in (short, long.get(plant, lng))]
+            for r in res:
+                if "first_step_s" not in r:
+                    print(f"{plant:<12}{r['duration']:>9g}s  failed (exit {r['exit']}): {r['stderr'][-200:]}")
+                    continue
+                print(f"{plant:<12}{r['duration']:>9g}s{r['wall_s']:>8.1f}s{r['peak_rss_mb']:>8.0f} MB"
+                      f"{r['first_step_s']:>11.2f}s{r['log_bytes'] / 1e6:>8.2f} MB"
+                      f"{r['log_bytes_per_s'] / 1e3:>9.1f} kB"
+                      + ("  (diverged)" if r.get("diverged") else ""))
+            if all("peak_rss_mb" in r for r in res):
+                print(f"{'':<12}peak RSS long / short: {res[1]['peak_rss_mb'] / res[0]['peak_rss_mb']:.3f} "
+                      "(target <= 1.15)")
     return 0
