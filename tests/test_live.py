@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 import pytest
+import websockets.sync.client as ws_sync
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from umsnn_mj.errors import ConfigError
@@ -27,8 +28,6 @@ from umsnn_mj.log import TOPICS, proto
 from umsnn_mj.log.scene import SceneStream
 from umsnn_mj.plants import get_plant
 from umsnn_mj.viz.video import synthetic_log
-
-ws_sync = pytest.importorskip("websockets.sync.client")
 
 DEADLINE_S = 4.0
 

@@ -157,6 +157,7 @@ class LiveServer:
                  clock=time.perf_counter, sleep=time.sleep):
         import foxglove
 
+        host = _check_host(host)
         self.rate_hz = _check_rate("live rate", rate_hz)
         self.scene_rate_hz = _check_rate("live scene rate", scene_rate_hz)
         if not (isinstance(port, int) and 0 <= port <= 65535):
@@ -188,10 +189,11 @@ class LiveServer:
 
         try:
             self._server = foxglove.start_server(
-                name=name, host=_check_host(host), port=port, context=self._ctx,
+                name=name, host=host, port=port, context=self._ctx,
                 capabilities=[Capability.Time], supported_encodings=[proto.MESSAGE_ENCODING],
-                server_listener=_Listener(self._scene_due), message_backlog_size=message_backlog_size)
-        except RuntimeError as exc:
+                server_listener=_Listener(self._scene_due),
+                message_backlog_size=message_backlog_size)
+        except RuntimeError as exc:  # FoxgloveError: e.g. "Failed to bind port: Address already in use"
             raise ConfigError(f"live server on {host}:{port}: {exc}; choose another --port") from None
         if scene is not None:
             self._initial = scene.initial()

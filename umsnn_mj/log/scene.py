@@ -14,7 +14,7 @@ Three channels, all in Foxglove's own protobuf schemas (from ``foxglove-sdk``:
   1 mm thick cube whose top face is the plane (a size of 0 becomes
   ``10 * model.stat.extent``). Colour as MuJoCo draws it: the material's rgba
   unless the geom's own rgba is set; a textured material takes its texture's mean
-  colour. Meshes and height fields are skipped (no geom of our plants has one).
+  colour. Meshes, height fields and SDFs are skipped (no geom of our plants has one).
 * ``/scene/reference`` (``foxglove.SceneUpdate``), once: the translucent green
   ghost of every moving body, on the ``ref/`` frames, radii (box: half sizes)
   scaled by :data:`umsnn_mj.viz.video.GHOST_SCALE` like the video's ghost, so it
@@ -37,6 +37,7 @@ byte for byte. Poses come from ``mj_kinematics`` on the stream's own ``MjData``
 from __future__ import annotations
 
 import math
+import mujoco
 import numpy as np
 
 from umsnn_mj.errors import ConfigError
@@ -57,8 +58,11 @@ _ENCODING = "protobuf"
 _SNAP = 1e-12  # |value| below this in a relative pose is round-off of an exact 0 (m, unit quaternion)
 _EPS_FRAMES = 1e-6  # frames: the video's frame_count tolerance (a float short of k/rate counts)
 
-# mjtGeom values (stable since MuJoCo 2.x)
-_PLANE, _HFIELD, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX, _MESH = range(8)
+_G = mujoco.mjtGeom
+_PLANE, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = (
+    int(_G.mjGEOM_PLANE), int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE),
+    int(_G.mjGEOM_ELLIPSOID), int(_G.mjGEOM_CYLINDER), int(_G.mjGEOM_BOX))
+_DRAWN = {_PLANE, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX}  # meshes, hfields, SDFs: not
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)  # MuJoCo's "not set": the material's colour shows
 _TEXROLE_RGB = 1  # mjtTextureRole mjTEXROLE_RGB
 
@@ -189,7 +193,7 @@ def geom_primitives(model, g: int, *, scale: float = 1.0, rgba=None) -> dict[str
 
     ``scale`` multiplies radii (box, plane: half sizes; cylinder and ellipsoid: every
     size) but not a capsule's length, as the video scales its ghost. Empty for
-    meshes and height fields.
+    meshes, height fields and SDFs.
     """
     fm = _fg()
     gtype = int(model.geom_type[g])
@@ -226,8 +230,9 @@ def geom_primitives(model, g: int, *, scale: float = 1.0, rgba=None) -> dict[str
                                                      bottom_scale=1.0, top_scale=1.0, color=color))
     elif gtype == _CAPSULE:
         d, half = 2 * scale * size[0], size[1]  # the length is not scaled: caps stay inside
-        out["cylinders"].append(fm.CylinderPrimitive(pose=_pose(pos, quat), size=vec([d, d, 2 * half]),
-                                                     bottom_scale=1.0, top_scale=1.0, color=color))
+        out["cylinders"].append(fm.CylinderPrimitive(
+            pose=_pose(pos, quat), size=vec([d, d, 2 * half]), bottom_scale=1.0, top_scale=1.0,
+            color=color))
         for sign in (-1.0, 1.0):
             cap = pos + _rotate(quat, np.array([0.0, 0.0, sign * half]))
             out["spheres"].append(fm.SpherePrimitive(pose=_pose(cap, quat), size=vec([d, d, d]),
@@ -237,7 +242,7 @@ def geom_primitives(model, g: int, *, scale: float = 1.0, rgba=None) -> dict[str
 
 def _visible(model, g: int) -> bool:
     return int(model.geom_group[g]) < VISIBLE_GROUPS and float(model.geom_rgba[g][3]) > 0 \
-        and int(model.geom_type[g]) not in (_MESH, _HFIELD)
+        and int(model.geom_type[g]) in _DRAWN
 
 
 # ---------------------------------------------------------------------------
@@ -259,8 +264,6 @@ class SceneStream:
 
     def __init__(self, model, plant_name: str, *, rate_hz: float = DEFAULT_RATE_HZ,
                  ghost: bool = True):
-        import mujoco
-
         from umsnn_mj.plants import get_plant
 
         self._mj = mujoco
@@ -319,8 +322,9 @@ class SceneStream:
                 continue
             meta = [fm.KeyValuePair(key="body", value=self.body_frames[b]),
                     fm.KeyValuePair(key="geoms", value=",".join(names))]
-            out.append(fm.SceneEntity(timestamp=stamp, frame_id=frames[b], id=prefix + self.body_frames[b],
-                                      frame_locked=True, metadata=meta, **prims))
+            out.append(fm.SceneEntity(timestamp=stamp, frame_id=frames[b],
+                                      id=prefix + self.body_frames[b], frame_locked=True,
+                                      metadata=meta, **prims))
         return out
 
     def scene_update(self, *, reference: bool = False, t0: float = 0.0) -> bytes:
@@ -349,7 +353,7 @@ class SceneStream:
         """``/tf`` messages for the frames that fall in this chunk of logged samples.
 
         ``t`` (N,) simulated s, ``q`` (N, 2) measured [q_c, q_n], ``q_d`` (N, 2) the
-        reference (None: the ghost stays where it last was, or at qpos0).
+        reference (None: the ghost keeps its last pose, or q = 0 before any).
         """
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         if len(t) == 0:
@@ -411,7 +415,8 @@ class SceneStream:
         every body and, unless ``q_d`` is None, ``ref/`` frames of the moving bodies at
         ``q_d``; each stamped with its entry of ``log_time_ns`` (F,)."""
         fm = _fg()
-        sets = [(self.body_frames, list(range(1, self.model.nbody)), *self._relative(q, range(1, self.model.nbody)))]
+        bodies = list(range(1, self.model.nbody))
+        sets = [(self.body_frames, bodies, *self._relative(q, bodies))]
         if q_d is not None and self.moving:
             sets.append((self.ref_frames, self.moving, *self._relative(q_d, self.moving)))
         rows = []  # per set: per body, (parent frame, child frame)
