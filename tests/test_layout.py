@@ -65,6 +65,8 @@ def test_layout_is_json_with_a_3d_panel_following_world_and_a_complete_mosaic(pl
     three_d = doc["configById"]["3D!scene"]
     assert three_d["followTf"] == "world"
     assert set(three_d["topics"]) == {"/scene", "/scene/reference"}
+    s = SceneStream(get_plant(plant).load_model(), plant)
+    assert set(three_d["transforms"]) == {f"frame:{f}" for f in s.ref_frames if f.startswith("ref/")}
 
 
 @pytest.mark.parametrize("plant", PLANTS)

@@ -14,7 +14,8 @@ log's topics (:data:`umsnn_mj.log.schema.TOPICS`); the 3D panel shows the scene
 topics of :mod:`umsnn_mj.log.scene` in the ``world`` frame. The panels:
 
 * 3D: the plant and its reference ghost, a grid on the table/floor, the camera
-  where the video's oblique/side camera is;
+  where the video's oblique/side camera is, the plant's frame axes (unlabelled,
+  sized to the plant; the ghost's hidden);
 * q_c against q_c,d and q_n against q_n,d (one plot each: the cart's are rad and m);
 * the errors q_tilde; the torque tau = tau_c + tau_n and the robust term xi (in tau_c);
 * chi against chi_hat (``/nn``); eta (``/adaptation``).
@@ -28,7 +29,7 @@ import json
 import os
 from pathlib import Path
 
-from umsnn_mj.log.scene import REFERENCE_SCENE_TOPIC, SCENE_TOPIC, WORLD_FRAME
+from umsnn_mj.log.scene import REF_PREFIX, REFERENCE_SCENE_TOPIC, SCENE_TOPIC, WORLD_FRAME
 from umsnn_mj.plants import get_plant
 
 MEASURED = "#f28c28"  # orange, like link 1 / the cart
@@ -42,6 +43,8 @@ _CAMERA = {
     "manipulator": {"distance": 7.5, "phi": 50.0, "targetOffset": [0.0, 1.0, 0.0]},
     "vibro-cart": {"distance": 1.6, "phi": 78.0, "targetOffset": [0.0, 0.0, 0.15]},
 }
+# Frame axes (0.2 m long at scale 1): full size on the 1.5 m links, 5 cm on the 0.3 m pendulum.
+_AXIS_SCALE = {"manipulator": 1.0, "vibro-cart": 0.25}
 # The grid: 0.5 m cells on the arm's table (top face at z = -0.06), 5 cm on the cart's floor.
 _GRID = {
     "manipulator": {"size": 6, "divisions": 12, "position": [0, 0, -0.0595]},
@@ -72,9 +75,17 @@ def _plot(title: str, series: list[dict], y_label: str | None = None) -> dict:
     return cfg
 
 
+def _ghost_frames(plant: str) -> list[str]:
+    """The reference ghost's frames (``ref/<body>``) of the plant's default model."""
+    model = get_plant(plant).load_model()
+    return [REF_PREFIX + model.body(b).name for b in range(1, model.nbody)
+            if int(model.body_weldid[b]) != 0]
+
+
 def _three_d(plant: str) -> dict:
     cam = _CAMERA[plant]
     grid = _GRID[plant]
+    axis = _AXIS_SCALE[plant]
     return {
         "foxglovePanelTitle": f"{plant}: plant and reference (green)",
         "followTf": WORLD_FRAME,
@@ -84,7 +95,11 @@ def _three_d(plant: str) -> dict:
             "targetOffset": cam["targetOffset"], "target": [0, 0, 0],
             "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01, "far": 500,
         },
-        "scene": {"enableStats": False},
+        # frame axes without labels, sized to the plant (the app's key was axisScale, is
+        # axisSize in the SDK's layout schema 0.62: both given); the ghost's frames hidden
+        "scene": {"enableStats": False,
+                  "transforms": {"showLabel": False, "axisScale": axis, "axisSize": axis}},
+        "transforms": {f"frame:{f}": {"visible": False} for f in _ghost_frames(plant)},
         "topics": {SCENE_TOPIC: {"visible": True}, REFERENCE_SCENE_TOPIC: {"visible": True}},
         "layers": {
             "grid": {
