@@ -11,13 +11,14 @@ stamped with its simulated time in ns (the log's ``log_time``).
 Rates (defaults, see NOTES for the measurements behind them):
 
 * numeric topics at ``rate_hz`` = 50 Hz of simulated time: the first sample of every
-  20 ms. The references and the paper's signals are below 2 Hz, so 50 Hz draws them
-  smoothly, and a 30 s live plot holds 1,500 points per series, which the Plot
-  panel redraws without falling behind; 1 kHz (the log) would be 20x that for
-  nothing a screen can show.
+  20 ms. In 20 s default runs of both plants, at least 99.8 % of the power of q, tau
+  and chi_hat is below 25 Hz (the Nyquist frequency of 50 Hz), and a 30 s live plot
+  holds 1,500 points per series, which the Plot panel redraws without falling
+  behind; 1 kHz (the log) would be 20x that for nothing a screen can show.
 * the 3D scene (``/tf``) at ``scene_rate_hz`` = 30 Hz: every other frame of the
-  log's 60 Hz scene; enough for motion a viewer follows (the pendulum's fastest
-  swing moves 0.2 rad per frame), half the 3D panel's work of 60 Hz.
+  log's 60 Hz scene. The fastest joint (the cart's pendulum, 3.75 rad/s at most in
+  the default run) moves 0.125 rad per frame, which reads as smooth motion; half
+  the 3D panel's work of 60 Hz.
 
 ``realtime=True`` paces the run to the wall clock: each message is published when
 the wall time since the first chunk equals its simulated time since the first
