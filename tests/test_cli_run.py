@@ -28,7 +28,7 @@ def test_run_writes_dir_and_log(tmp_path, capsys):
     counts = {}
     with open(out / "log.mcap", "rb") as f:
         for _, channel, message, decoded in mcap.reader.make_reader(
-                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=list(log.topics)):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             assert message.log_time == round(decoded.t * 1e9)
     assert counts == {t: 500 for t in log.topics}

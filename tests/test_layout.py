@@ -100,3 +100,30 @@ def test_labels_follow_the_plant():
     series = [s["label"] for c in layout("vibro-cart")["configById"].values()
               for s in c.get("paths", [])]
     assert "theta" in series and "x_d" in series
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_a_default_run_log_carries_the_scene_the_layout_shows(plant, tmp_path):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from umsnn_mj.log import read_log
+    from umsnn_mj.sim.config import apply_overrides
+    from umsnn_mj.sim.presets import get_preset
+    from umsnn_mj.sim.run import simulate_logged
+
+    cfg = apply_overrides(get_preset(plant), ["sim.duration=0.5"])
+    simulate_logged(cfg, tmp_path / "log.mcap")
+    with open(tmp_path / "log.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        tf = [m for _, c, _, m in reader.iter_decoded_messages(topics=["/tf"])]
+    assert topics == set(TOPICS) | set(SCENE_TOPICS)
+    assert set().union(*panel_topics(layout(plant)).values()) <= topics
+    assert len(tf) == 30  # samples t = 0 .. 0.499 s at 1 kHz: frames k / 60 s, k = 0 .. 29
+    assert len(tf[0].transforms) == 4  # two bodies and their ghosts
+    assert "/tf" not in read_log(tmp_path / "log.mcap").topics  # our reader skips it by default
+    assert len(read_log(tmp_path / "log.mcap", scene=True).topics["/tf"]["transforms"]) == 30
+    simulate_logged(apply_overrides(cfg, ["log.scene=false"]), tmp_path / "bare.mcap")
+    with open(tmp_path / "bare.mcap", "rb") as f:
+        assert {c.topic for c in make_reader(f).get_summary().channels.values()} == set(TOPICS)

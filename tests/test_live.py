@@ -179,3 +179,59 @@ def test_only_loopback_and_sane_settings():
     with LiveServer(port=0) as a:
         with pytest.raises(ConfigError, match="port"):
             LiveServer(port=a.port)
+
+
+def test_a_live_run_streams_and_logs_what_a_plain_run_logs(tmp_path):
+    """``run --live --realtime`` as the CLI wires it: the run's own samples reach a subscribed
+    client, and the MCAP log is the same file, byte for byte, as without --live."""
+    import threading
+
+    from umsnn_mj.sim.config import apply_overrides
+    from umsnn_mj.sim.presets import get_preset
+    from umsnn_mj.sim.run import simulate_logged, start_live
+    from umsnn_mj.sim.runner import build_model
+
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=1.0"])
+    model, xml = build_model(cfg, return_xml=True)
+    simulate_logged(cfg, tmp_path / "plain.mcap", model=model, xml=xml)
+    got: dict[str, list] = {"/state": [], "/tf": []}
+    ready, done = threading.Event(), threading.Event()
+    with start_live(cfg, model, port=0, realtime=True) as live:
+        def client():
+            with ws_sync.connect(f"ws://127.0.0.1:{live.port}", subprotocols=[SUBPROTOCOLS[0]],
+                                 open_timeout=2, close_timeout=1) as ws:
+                channels, t_end = {}, time.monotonic() + DEADLINE_S
+                while len(channels) < len(live.topics()) and time.monotonic() < t_end:
+                    msg = _recv(ws, 0.5)
+                    if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                        channels.update(_advertised(json.loads(msg)))
+                subs = {1: "/state", 2: "/tf"}
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": sid, "channelId": channels[tp]["id"]} for sid, tp in subs.items()]}))
+                ready.set()
+                while not done.is_set() and time.monotonic() < t_end + DEADLINE_S:
+                    msg = _recv(ws, 0.05)
+                    if isinstance(msg, bytes) and msg[0] == 1:
+                        sid, lt = struct.unpack_from("<IQ", msg, 1)
+                        got[subs[sid]].append((lt, msg[13:]))
+                while (msg := _recv(ws, 0.2)) is not None:  # what is still on the way
+                    if isinstance(msg, bytes) and msg[0] == 1:
+                        sid, lt = struct.unpack_from("<IQ", msg, 1)
+                        got[subs[sid]].append((lt, msg[13:]))
+
+        th = threading.Thread(target=client)
+        th.start()
+        assert ready.wait(DEADLINE_S)
+        time.sleep(0.2)  # the server has taken the subscription
+        t0 = time.monotonic()
+        simulate_logged(cfg, tmp_path / "live.mcap", model=model, xml=xml, live=live)
+        wall = time.monotonic() - t0
+        done.set()
+        th.join(timeout=DEADLINE_S)
+    assert wall >= 0.95  # --realtime: 1 s simulated took a second
+    assert (tmp_path / "live.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
+    assert len(got["/state"]) >= 40 and len(got["/tf"]) >= 20  # 50 Hz and 30 Hz over 1 s
+    state = proto.message_class("/state")
+    times = [lt for lt, _ in got["/state"]]
+    assert times == sorted(times) and all(round(state.FromString(p).t * 1e9) == lt
+                                          for lt, p in got["/state"])

@@ -52,6 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mjcf", help="run on your own MJCF of the plant (same joint/body names)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
+    p.add_argument("--no-scene", action="store_true",
+                   help="leave the Foxglove 3D scene (/tf, /scene) out of the log (log.scene=false)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run to Foxglove over a WebSocket on localhost while it goes")
+    p.add_argument("--port", type=int, default=8765, help="the --live port (0: any free one)")
+    p.add_argument("--realtime", action="store_true",
+                   help="with --live: pace the run to wall-clock time (otherwise it never waits)")
     p = sub.add_parser("bench", help="step cost vs bare mj_step, whole runs' memory and start-up, sweeps")
     p.add_argument("--steps", type=int, default=50_000, help="physics steps per measurement")
     p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
@@ -97,6 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-partial", action="store_true",
                    help="accept truncated logs (killed runs) and use the whole steps they hold")
 
+    p = sub.add_parser("layout", help="write the Foxglove layout (3D scene and plots) for a plant's logs")
+    p.add_argument("plant", nargs="?", choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}",
+                   help="the plant (default: both, as <name>-<plant>.json)")
+    p.add_argument("-o", "--output", default="foxglove-layout.json",
+                   help="layout file (with both plants: <stem>-<plant>.json beside it)")
+
     p = sub.add_parser("report", help="run the presets and write runs/report/REPORT.md")
     p.add_argument("--out", default="runs/report")
     p.add_argument("--quick", action="store_true", help="short runs (for tests), not the paper's durations")
@@ -140,9 +153,17 @@ def _dispatch(args) -> int:
 
         if args.mjcf:
             args.overrides.append(f"mjcf={args.mjcf}")
+        if args.no_scene:
+            args.overrides.append("log.scene=false")
+        if args.realtime and not args.live:
+            from umsnn_mj.errors import ConfigError
+
+            raise ConfigError("--realtime paces a --live run: add --live")
+        live = {"port": args.port, "realtime": args.realtime} if args.live else None
         return run_cli(plant=args.plant, preset=args.preset, overrides=args.overrides,
                        duration=args.duration, seed=args.seed, out=args.out,
-                       progress=not args.no_progress, video=args.video, log_rate=args.log_rate)
+                       progress=not args.no_progress, video=args.video, log_rate=args.log_rate,
+                       live=live)
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
 
@@ -186,6 +207,17 @@ def _dispatch(args) -> int:
                             labels=args.label)
         for w in written:
             print(w)
+        return 0
+    if args.command == "layout":
+        from pathlib import Path
+
+        from umsnn_mj.viz.layout import write_layout
+
+        out = Path(args.output)
+        plants = [args.plant] if args.plant else list(PLANT_NAMES)
+        for plant in plants:
+            path = out if len(plants) == 1 else out.with_name(f"{out.stem}-{plant}{out.suffix or '.json'}")
+            print(write_layout(path, plant))
         return 0
     if args.command == "report":
         from umsnn_mj.viz.report import report_cli

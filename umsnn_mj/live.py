@@ -226,12 +226,14 @@ class LiveServer:
 
     # --- the run loop's call ------------------------------------------------------------
 
-    def on_chunk(self, t, data, scene_messages=()) -> None:
+    def on_chunk(self, t, data, scene_messages=None) -> None:
         """Publish the thinned subset of one logged chunk.
 
         ``t`` (N,) simulated s; ``data[topic][field]`` the chunk's arrays as the log
         writer takes them ((N,) or (N, k)); ``scene_messages`` what
-        :meth:`SceneStream.on_chunk` returned for the same chunk.
+        :meth:`SceneStream.on_chunk` returned for the same chunk, or None: then the
+        server's own ``scene`` poses only the samples it publishes (from ``/state`` q
+        and ``/reference`` q_d), which costs nothing for the frames a viewer never gets.
         """
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         ns = np.rint(t * 1e9).astype(np.uint64)
@@ -256,7 +258,23 @@ class LiveServer:
                 rows = codec.encode(t[idx], {f.name: np.asarray(fields[f.name])[idx]
                                              for f in codec.fields})
                 batches.append((ns[idx], topic, [r.tobytes() for r in rows]))
-        for topic, times, payloads in scene_messages:
+        if scene_messages is None and self.scene is not None and "/state" in data:
+            sel = self._thin_scene.select(ns)
+            if not self.realtime:
+                keep = _spread(sel, self._bucket_scene.take(len(sel)))
+                self.stats._add(self.stats.skipped, TF_TOPIC, len(sel) - len(keep))
+                sel = keep
+            q = np.asarray(data["/state"]["q"])[sel]
+            q_d = np.asarray(data["/reference"]["q_d"])[sel] if "/reference" in data else None
+            ok = np.all(np.isfinite(q), axis=1)
+            if q_d is not None:
+                ok &= np.all(np.isfinite(q_d), axis=1)
+            sel = sel[ok]
+            if sel.size:
+                payloads = self.scene.transforms(q[ok], q_d[ok] if (q_d is not None and self.scene.ghost)
+                                                 else None, ns[sel])
+                batches.append((ns[sel], TF_TOPIC, payloads))
+        for topic, times, payloads in scene_messages or ():
             if topic != TF_TOPIC:
                 continue
             times = np.asarray(times, dtype=np.uint64)

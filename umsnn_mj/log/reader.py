@@ -156,13 +156,15 @@ def _json_metadata(m: Metadata, path: str) -> dict:
     return value if isinstance(value, dict) else {"value": value}
 
 
-def read_log(path: str | os.PathLike, *, decoder: str = "auto") -> RunLog:
+def read_log(path: str | os.PathLike, *, decoder: str = "auto", scene: bool = False) -> RunLog:
     """Read a log written by :class:`~umsnn_mj.log.writer.LogWriter` (or a ``.partial``).
 
     ``decoder``: ``"auto"`` (numpy for this package's layout, protobuf otherwise),
     ``"numpy"`` (LogError if a topic is not in this package's layout) or
     ``"protobuf"`` (every message through ``mcap_protobuf``'s DecoderFactory).
-    Topics hold the messages in file order (the order written).
+    Topics hold the messages in file order (the order written). The Foxglove scene
+    channels (schemas ``foxglove.*``: /tf, /scene, ...) are for Foxglove and are skipped
+    unless ``scene=True`` (they then decode generically, one object per message).
     """
     if decoder not in ("auto", "numpy", "protobuf"):
         raise ValueError(f"decoder must be 'auto', 'numpy' or 'protobuf', got {decoder!r}")
@@ -179,10 +181,10 @@ def read_log(path: str | os.PathLike, *, decoder: str = "auto") -> RunLog:
         if f.read(len(MAGIC)) != MAGIC:
             raise LogError(f"{path}: not an MCAP file (bad magic bytes)")
         f.seek(0)
-        return _read(f, path, decoder)
+        return _read(f, path, decoder, scene)
 
 
-def _read(f, path: str, decoder: str) -> RunLog:
+def _read(f, path: str, decoder: str, scene: bool = False) -> RunLog:
     found = _Channels()
     header = None
     metadata: dict[str, Metadata] = {}
@@ -223,6 +225,8 @@ def _read(f, path: str, decoder: str) -> RunLog:
     topics: dict[str, dict[str, np.ndarray]] = {}
     for cid, channel in sorted(found.channels.items(), key=lambda kv: kv[0]):
         schema = found.schemas.get(channel.schema_id)
+        if not scene and schema is not None and schema.name.startswith("foxglove."):
+            continue
         arrays = _decode_channel(channel, schema, found.parts.get(cid, []), decoder, path)
         if arrays is not None:
             topics[channel.topic] = arrays

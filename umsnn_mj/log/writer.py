@@ -839,9 +839,17 @@ class BackgroundWriter:
     the thread: pass arrays nobody modifies afterwards (copies).
     """
 
+    SWITCH_INTERVAL = 0.0005  # s: while the thread runs, the GIL changes hands this often
+
     def __init__(self, writer: LogWriter, *, max_queue: int = 4):
+        import sys
+
         self.writer = writer
         self.error: BaseException | None = None
+        # The caller's thread needs the GIL only briefly between its GIL-free stretches; a
+        # short switch interval (default 5 ms) keeps it from waiting on this thread's Python.
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, self.SWITCH_INTERVAL))
         self._q: queue.Queue = queue.Queue(maxsize=max(1, int(max_queue)))
         self._thread = threading.Thread(target=self._run, name="umsnn-log-writer", daemon=True)
         self._thread.start()
@@ -875,6 +883,11 @@ class BackgroundWriter:
     def write_rows(self, rows, cols) -> None:
         self._put(self.writer.write_rows, rows, cols)
 
+    def submit(self, fn) -> None:
+        """Run ``fn(writer)`` on the thread, in order with the writes (e.g. work that makes
+        messages, such as the 3D scene's, off the caller's thread)."""
+        self._put(fn, self.writer)
+
     def write_messages(self, topic, log_time, payloads) -> None:
         self._put(self.writer.write_messages, topic, log_time, payloads)
 
@@ -883,9 +896,12 @@ class BackgroundWriter:
 
     def drain(self) -> None:
         """Wait until every queued call is written (the thread then ends)."""
+        import sys
+
         if self._thread.is_alive():
             self._q.put(None)
             self._thread.join()
+        sys.setswitchinterval(self._switch)
 
     def finish(self, status: Mapping | None = None) -> None:
         """Drain, then :meth:`LogWriter.finish` (also after an error: the file is cut back to

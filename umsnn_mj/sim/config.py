@@ -64,12 +64,16 @@ class LogConfig:
     """What the MCAP log keeps. Metrics always come from every control step."""
 
     rate_hz: typing.Union[float, typing.Literal["full"]] = 1000.0  # Hz, exact samples; "full" = every control step
+    scene: bool = True  # Foxglove 3D scene in the log: /tf (bodies, reference ghost), /scene
+    scene_rate_hz: float = 60.0  # Hz, frames of /tf (the video's frame rate), from logged samples
 
     def __post_init__(self) -> None:
         r = self.rate_hz
         if r != "full" and (isinstance(r, bool) or not isinstance(r, (int, float))
                             or not math.isfinite(r) or r <= 0):
             raise ConfigError(f"log.rate_hz = {r!r}: a rate in Hz > 0, or full (every control step)")
+        if not (math.isfinite(self.scene_rate_hz) and self.scene_rate_hz > 0):
+            raise ConfigError(f"log.scene_rate_hz = {self.scene_rate_hz!r}: a rate in Hz > 0")
 
     def stride(self, control_period: float) -> int:
         """Control steps per logged sample: every stride-th step (k % stride == 0) is logged.

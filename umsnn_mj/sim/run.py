@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import errno
+import functools
 import json
 import os
 import shutil
@@ -36,7 +37,7 @@ import numpy as np
 
 from umsnn_mj.errors import ConfigError, UmsnnError
 from umsnn_mj.sim.config import RunConfig
-from umsnn_mj.sim.runner import Rollout, Simulation, build_model, n_control_steps
+from umsnn_mj.sim.runner import Rollout, Simulation, build_model, n_control_steps, topic_views
 
 SUFFIX_PARTIAL = ".partial"
 SUFFIX_INCOMPLETE = ".incomplete"
@@ -72,16 +73,38 @@ def rollout_metrics(r: Rollout) -> dict:
 
 # --- the log -----------------------------------------------------------------------------------
 
-def log_sink(writer, stride: int):
+def log_sink(writer, stride: int, *, scene=None, live=None):
     """A runner sink that hands every ``stride``-th step (k % stride == 0, exact samples) to a
-    LogWriter or BackgroundWriter, as copies (the runner reuses its buffer)."""
+    LogWriter or BackgroundWriter, as copies (the runner reuses its buffer); the 3D
+    ``scene`` (a SceneStream) is made from the same samples, on the writer's thread when
+    there is one; ``live`` (a LiveServer) gets them on the run's thread (it may pace it)."""
+    from umsnn_mj.log.writer import BackgroundWriter
 
     def sink(chunk):
         rows = chunk.sampled(stride)
-        if len(rows):
-            writer.write_rows(rows.copy(), chunk.cols)
+        if not len(rows):
+            return
+        rows = rows.copy()
+        writer.write_rows(rows, chunk.cols)
+        if scene is not None:
+            job = functools.partial(_scene_job, scene, rows, chunk.cols)
+            if isinstance(writer, BackgroundWriter):
+                writer.submit(job)
+            else:
+                job(writer)
+        if live is not None:
+            views = topic_views(rows, chunk.cols)
+            live.on_chunk(views["/state"]["t"],
+                          {tp: {k: v for k, v in d.items() if k != "t"} for tp, d in views.items()})
 
     return sink
+
+
+def _scene_job(scene, rows, cols, writer) -> None:
+    from umsnn_mj.log.scene import write
+
+    q, q_d = rows[:, cols[("/state", "q")]], rows[:, cols[("/reference", "q_d")]]
+    write(writer, scene.on_chunk(rows[:, 0], q, q_d))
 
 
 def sampling(cfg: RunConfig) -> dict:
@@ -161,10 +184,12 @@ def _describe(exc: BaseException) -> tuple[str, str]:
 
 def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | None = None,
                     progress: bool = False, stop=None, sinks=(), background: bool = True,
-                    sim: Simulation | None = None) -> Rollout:
+                    sim: Simulation | None = None, live=None) -> Rollout:
     """Simulate ``cfg`` with its log written to ``path`` (MCAP, every ``log.rate_hz`` sample):
     metadata ``config`` (the resolved config, flat, plus package versions and ``sampling``),
-    the MJCF attached, and a ``status`` record saying how the run ended, with its metrics.
+    the MJCF attached, the 3D scene for Foxglove (``log.scene``: /tf at ``log.scene_rate_hz``,
+    /scene, /scene/reference), and a ``status`` record saying how the run ended, with its
+    metrics. ``live``: a :class:`umsnn_mj.live.LiveServer` that gets the same samples.
 
     The log is written on a background thread (``background=False``: in the loop). Whatever
     ends the run (its end, a divergence, ``stop()``, an exception), the log is finished and
@@ -179,10 +204,18 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
     meta = {**cfg.to_dict(), "versions": versions(), "sampling": sampling(cfg)}
     writer = LogWriter(str(path), n_alpha=len(cfg.params.alpha()), config=meta,
                        attachments={f"{cfg.plant}.xml": xml.encode()})
+    scene = None
+    if cfg.log.scene:
+        from umsnn_mj.log import scene as sc
+
+        scene = sc.SceneStream(model, cfg.plant, rate_hz=cfg.log.scene_rate_hz)
+        sc.register(writer, scene)
+        sc.write(writer, scene.initial(0.0))
     out = BackgroundWriter(writer) if background else writer
     stride = cfg.log.stride(cfg.sim.control_period)
     try:
-        rollout = sim.run(sinks=[log_sink(out, stride), *sinks], progress=progress, stop=stop)
+        rollout = sim.run(sinks=[log_sink(out, stride, scene=scene, live=live), *sinks],
+                          progress=progress, stop=stop)
         if background:
             out.drain()
             if out.error is not None:
@@ -301,18 +334,46 @@ def process_age() -> float | None:
         return None
 
 
+def start_live(cfg: RunConfig, model, *, port: int = 8765, realtime: bool = False):
+    """The LiveServer of a ``--live`` run (its scene posed from the run's model)."""
+    from umsnn_mj.live import LiveServer
+    from umsnn_mj.log.scene import SceneStream
+
+    scene = SceneStream(model, cfg.plant, rate_hz=cfg.log.scene_rate_hz) if cfg.log.scene else None
+    return LiveServer(port=port, realtime=realtime, scene=scene, n_alpha=len(cfg.params.alpha()))
+
+
 def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool = True,
-               log: bool = True, stop=None) -> tuple[Path, Rollout, dict]:
+               log: bool = True, stop=None, live: dict | None = None) -> tuple[Path, Rollout, dict]:
     """Simulate ``cfg`` into a run directory (see the module docstring); returns
     (dir, rollout, metrics). A run stopped by ``stop()`` returns normally (its dir is
     ``.incomplete``); one stopped by an exception raises :class:`RunStoppedError` (or the
-    exception itself, if it is a bug) after its data is kept."""
+    exception itself, if it is a bug) after its data is kept. ``live``: options of
+    :func:`start_live` (port, realtime) to serve the run to Foxglove while it goes."""
     t_start = time.time()
     age = process_age()
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
     check_out(run_dir)
     model, xml = build_model(cfg, return_xml=True)  # bad MJCF fails here, before any output
     sim = Simulation(cfg, model=model)
+    server = None
+    if live is not None:
+        if not log:
+            raise ConfigError("--live needs the log (the live view serves the logged samples)")
+        server = start_live(cfg, model, **live)  # a busy port fails here, before any output
+        import sys
+
+        print(f"live: {server.url}  (Foxglove: open a connection to it; {server.app_url()})",
+              file=sys.stderr)
+    try:
+        return _run_in_dir(cfg, run_dir, model, xml, sim, progress=progress, log=log, stop=stop,
+                           live=server, t_start=t_start, age=age)
+    finally:
+        if server is not None:
+            server.close()
+
+
+def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age):
     partial = run_dir.with_name(run_dir.name + SUFFIX_PARTIAL)
     created = _make_dir(partial)
     if log:
@@ -326,7 +387,7 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
         _write_json(partial / "config.json", cfg.to_dict())
         if log:
             rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml,
-                                      progress=progress, stop=stop, sim=sim)
+                                      progress=progress, stop=stop, sim=sim, live=live)
         else:
             rollout = sim.run(progress=progress, stop=stop)
     except BaseException as exc:  # noqa: BLE001 - the data is kept, then the error reported
@@ -383,7 +444,8 @@ def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed
     return apply_overrides(cfg, extra) if extra else cfg
 
 
-def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, log_rate=None) -> int:
+def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, log_rate=None,
+            live=None) -> int:
     import sys
 
     from umsnn_mj.errors import DivergenceError
@@ -391,7 +453,7 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, l
 
     cfg = resolve_config(plant, preset, overrides, duration=duration, seed=seed, log_rate=log_rate)
     with stop_on_signals() as flag:
-        run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag)
+        run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag, live=live)
     rows = claims_table(metrics, cfg.plant)
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)

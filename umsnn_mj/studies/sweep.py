@@ -94,6 +94,20 @@ def run_rollout(cfg, key: str, *, log_path: str | None = None, return_log: bool 
     return row
 
 
+def _start_method() -> str:
+    """``fork`` where it is safe: on Linux, from a process with no other thread (a forked
+    worker starts in milliseconds with this process's imports and compiled loop); else
+    ``spawn`` (each worker imports and loads the compiled loop itself, ~0.5-1 s)."""
+    import multiprocessing as mp
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux") and threading.active_count() == 1 and \
+            "fork" in mp.get_all_start_methods():
+        return "fork"
+    return "spawn"
+
+
 def _worker_init(cfg=None) -> None:
     """Pool workers leave Ctrl-C to the parent, which stops them; a 2-step rollout of
     ``cfg`` loads the compiled closed loop (numba), so that cost is paid at pool start and
@@ -289,8 +303,12 @@ def _local(jobs: list[Job], *, out: Path, logs: bool, workers: int,
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=_worker_init, initargs=(jobs[0].config,))
+    method = _start_method()
+    if method == "fork":  # the workers inherit the imports and the loaded compiled loop
+        _warm_up(jobs[0].config)
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                             initializer=_worker_init,
+                             initargs=(None if method == "fork" else jobs[0].config,))
     pending: dict = {}
     todo = iter(jobs)
 
@@ -419,6 +437,7 @@ def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str |
         if progress and todo:
             from tqdm import tqdm
 
+            tqdm.monitor_interval = 0  # no monitor thread: the pool may then fork (_start_method)
             bar = tqdm(total=len(unique), initial=n_skip, unit="rollout", dynamic_ncols=True,
                        desc=spec.name, smoothing=0.05, file=sys.stderr)
         t_run = time.perf_counter()
@@ -516,7 +535,7 @@ def _pool_start(workers: int, plant: str) -> float:
     from concurrent.futures import ProcessPoolExecutor
 
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(_start_method())) as ex:
         list(ex.map(_warm_up, [plant] * workers))
     return time.perf_counter() - t0
 
