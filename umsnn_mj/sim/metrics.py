@@ -26,10 +26,34 @@ def _settling_time(t, err, band):
     return float(t[last + 1]) if last + 1 < len(t) else None
 
 
+def cart_cycle(reference: dict | object) -> float | None:
+    """The cart reference's motion cycle in s (shape "cycle"), else None; from a config or a dict."""
+    get = reference.get if isinstance(reference, dict) else lambda k, d=None: getattr(reference, k, d)
+    return float(get("period")) if get("shape", "cycle") == "cycle" and get("period") else None
+
+
+def cycle_travel(t, x, cycle: float) -> np.ndarray:
+    """The cart's travel over each complete cycle [k T, (k + 1) T] of the record.
+
+    The record ends one step before the last boundary (it holds the state before each
+    step); that boundary uses the last record, which falls in the hold, where the cart rests.
+    """
+    if len(t) < 2:
+        return np.zeros(0)
+    dt = float(t[1] - t[0])
+    per = int(round(cycle / dt))
+    k = int((len(t) + 1) // per) if per > 0 else 0
+    idx = np.minimum(np.arange(k + 1) * per, len(t) - 1)
+    return np.diff(x[idx])
+
+
 def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float,
-                    diverged: bool = False, t_diverged: float | None = None) -> dict:
+                    diverged: bool = False, t_diverged: float | None = None,
+                    cycle: float | None = None) -> dict:
     """RMS/IAE/max error per joint after ``settle_time``, settling time into ``band``,
-    torque min/max and total variation, cart displacement and mean speed, divergence."""
+    torque min/max and total variation, cart displacement and mean speed, divergence;
+    for the cart with a ``cycle`` (s), the travel per complete cycle: mean, min, max and
+    spread (max |travel / mean - 1|)."""
     t = topics["/state"]["t"]
     e = topics["/errors"]["q_tilde"]
     tau = topics["/control"]["tau"]
@@ -57,6 +81,15 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
         out["cart_displacement"] = disp
         span = float(t[-1] - t[0]) + dt
         out["cart_mean_speed"] = disp / span if span > 0 else 0.0
+    if plant == "vibro-cart":
+        c = cycle_travel(t, q[:, 1], cycle) if (cycle and len(t)) else np.zeros(0)
+        mean = float(c.mean()) if len(c) else None
+        out["cart_cycles"] = int(len(c))
+        out["cart_travel_cycle_mean"] = mean
+        out["cart_travel_cycle_min"] = float(c.min()) if len(c) else None
+        out["cart_travel_cycle_max"] = float(c.max()) if len(c) else None
+        out["cart_travel_cycle_spread"] = (float(np.abs(c / mean - 1).max())
+                                           if len(c) and mean else None)
     out["settle_time"] = settle_time
     out["band"] = band
     return out
@@ -84,6 +117,11 @@ def claims_table(metrics: dict, plant: str) -> list[tuple[str, str, str]]:
         rows.append(("cart displacement", "about 7 cm in 6.6 s",
                      f"{fmt(None if metrics.get('cart_displacement') is None else 100 * metrics['cart_displacement'], ' cm')}"
                      f" in {metrics['t_end']:.3g} s"))
+        if metrics.get("cart_cycles"):
+            rows.append(("cart travel per motion cycle", "about 7 cm (one cycle: 6.6 s)",
+                         f"{fmt(100 * metrics['cart_travel_cycle_mean'], ' cm')} mean over "
+                         f"{metrics['cart_cycles']} cycle(s), spread "
+                         f"{fmt(100 * metrics['cart_travel_cycle_spread'], ' %')}"))
         rows.append((f"max |theta error| after {metrics['settle_time']:g} s", "tracks",
                      fmt(metrics.get("max_theta"), " rad")))
         rows.append(("torque range", "bounded",

@@ -17,7 +17,7 @@ import numpy as np
 
 from umsnn_mj.errors import ConfigError
 from umsnn_mj.sim.config import RunConfig
-from umsnn_mj.sim.metrics import compute_metrics
+from umsnn_mj.sim.metrics import cart_cycle, compute_metrics
 from umsnn_mj.sim.runner import Rollout, build_model, simulate
 
 
@@ -39,8 +39,9 @@ def versions() -> dict:
 
 def rollout_metrics(r: Rollout) -> dict:
     s = r.config.sim
+    cycle = cart_cycle(r.config.reference) if r.config.plant == "vibro-cart" else None
     return compute_metrics(r.topics, plant=r.config.plant, settle_time=s.settle_time, band=s.band,
-                           diverged=r.diverged, t_diverged=r.t_diverged)
+                           diverged=r.diverged, t_diverged=r.t_diverged, cycle=cycle)
 
 
 def log_sink(writer):

@@ -54,7 +54,8 @@ tables or fields are errors)::
 Metrics (from :func:`umsnn_mj.sim.metrics.compute_metrics`; errors after sim.settle_time):
 manipulator rms_q1, rms_q2, max_q1, max_q2, iae_q1, iae_q2, settling_time_q1,
 settling_time_q2, tau_min, tau_max, tau_total_variation, t_end, t_diverged, n_steps;
-vibro-cart the same with theta, x for q1, q2, plus cart_displacement, cart_mean_speed.
+vibro-cart the same with theta, x for q1, q2, plus cart_displacement, cart_mean_speed,
+cart_cycles and cart_travel_cycle_mean/min/max/spread (per complete reference cycle).
 In [random] and [monte_carlo], ``n`` and ``seed`` are the sampler's (a rollout's own
 ``seed`` can be set in [base], [grid] or a variant). Random integers: low and high both
 integers. Vector fields (q0, controller.Lambda): grid values are lists, random low/high

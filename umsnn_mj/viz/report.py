@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from umsnn_mj.log import read_log
-from umsnn_mj.sim.metrics import compute_metrics
+from umsnn_mj.sim.metrics import cart_cycle, compute_metrics
 
 # Deviations of each default preset from the print: name -> overrides that revert it.
 DEVIATIONS = {
@@ -100,9 +100,10 @@ def nn_relative_error(log) -> float | None:
 def log_metrics(log) -> dict:
     """Metrics recomputed from a log alone (its config gives the settling window and band)."""
     sim = log.config.get("sim", {})
+    cycle = cart_cycle(log.config.get("reference", {})) if log.plant == "vibro-cart" else None
     m = compute_metrics(log.topics, plant=log.plant, settle_time=float(sim.get("settle_time", 4.0)),
                         band=float(sim.get("band", 0.05)), diverged=bool(log.status.get("diverged")),
-                        t_diverged=log.status.get("t_diverged"))
+                        t_diverged=log.status.get("t_diverged"), cycle=cycle)
     m["nn_rel_error"] = nn_relative_error(log)
     return m
 
