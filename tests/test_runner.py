@@ -27,12 +27,19 @@ def test_manipulator_default_tracks_60s():
     assert -20 < m["tau_min"] and m["tau_max"] < 50  # the paper's torque envelope
 
 
-def test_cart_default_moves_forward():
+def test_cart_default_travels_7_cm_in_one_cycle():
+    """Issue 9: 7 cm +- 15 % in the paper's 6.6 s cycle, x_d within 3 % of the cart, tracking."""
     r = simulate(get_preset("vibro-cart"))
     m = rollout_metrics(r)
     assert not r.diverged
-    assert m["cart_displacement"] > 0.03  # m in 6.6 s; measured 4.3 cm
-    assert m["max_theta"] < 0.01  # rad after 1 s; measured 8e-5
+    x = r.topics["/state"]["q"][:, 1]
+    x_d = r.topics["/reference"]["q_d"][:, 1]
+    assert 0.0595 <= m["cart_displacement"] <= 0.0805  # m; the paper's "about 7 cm"; measured 7.109
+    assert m["cart_cycles"] == 1 and m["cart_travel_cycle_mean"] == m["cart_displacement"]
+    # the soft friction turns round early at the reversal (crosscheck row [4]): measured +1.70 %
+    assert abs((x[-1] - x[0]) / (x_d[-1] - x_d[0]) - 1) < 0.03
+    assert m["max_theta"] < 0.02  # rad after 1 s; measured 6.7e-5
+    assert -1.0 < m["tau_min"] and m["tau_max"] < 1.0  # N m; measured [-0.65, 0.35]
 
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])

@@ -117,8 +117,8 @@ def friction(qd, p: VibroCartParams, *, coulomb: bool = True) -> np.ndarray:
     """F of eq (52): [c theta_dot, fv_cart x_dot + mu (M + m) g sgn(x_dot)].
 
     The Coulomb part uses the static normal force (the ``coulomb`` variant);
-    the contact model's mu N(t) with stiction is in
-    :func:`umsnn_mj.crosscheck.analytic_stick_slip_cart` and :func:`umsnn_mj.sim.reference.stick_slip_cart`.
+    the contact model's mu N(t) with stiction, under a prescribed theta(t), is
+    :mod:`umsnn_mj.plants.stick_slip` (x_d and the cross-check).
     """
     f = p.fv_cart * qd[1] + (p.coulomb_force * np.sign(qd[1]) if coulomb else 0.0)
     return np.array([p.c * qd[0], f])

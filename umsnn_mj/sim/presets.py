@@ -73,8 +73,9 @@ def manipulator_theorem1() -> RunConfig:
 
 def cart_paper_literal() -> RunConfig:
     """Sec. 4.2 as printed: the paper's cart gains, sgn(), a1 = a2 = 0.2 (the mismatched 0.2 N
-    exceeds the friction limit mu (M + m) g = 0.063 N), RK4 at 1 ms, 6.6 s. theta_d is ours
-    (the paper shows it only in a figure). Expected to diverge: the loop is too stiff for 1 ms."""
+    exceeds the friction limit mu (M + m) g = 0.063 N), RK4 at 1 ms, 6.6 s. theta_d and x_d are
+    the default's (the paper shows theta_d only in a figure). Expected to diverge: the loop is
+    too stiff for 1 ms."""
     return RunConfig(
         plant="vibro-cart", preset="paper-literal",
         params=VibroCartParams(),
@@ -93,8 +94,17 @@ def cart_default() -> RunConfig:
     * no cart disturbance (a2 = 0): 0.2 N exceeds the friction limit 0.063 N and pushes the
       cart backwards by metres whatever the pendulum does; a1 = 0.2 on the pendulum stays;
     * sgn() replaced by tanh(x / 0.05); the proof's projection labels;
-    * theta_d is our asymmetric stroke (slow 2.2 s, fast 0.5 s, +-0.5 rad about pi/3),
-      x_d from the cart row with the nominal Coulomb friction."""
+    * theta_d is ours (the paper shows it only in a figure): one 6.6 s motion cycle, "one full
+      motion cycle" as the paper says, repeated: a minimum-jerk stroke pi/3 -> -pi/3 over 75 %
+      of it (4.95 s; the drive stays below 0.36 of the friction limit, the cart sticks), the
+      return over 12.5 % (0.825 s; it breaks friction, the cart slides forward, reverses and
+      slides back), and a hold at pi/3 for the last 12.5 % while the cart slides out and stops,
+      so every cycle starts from rest and travels the same (7.11 cm; x_d 6.99 cm). theta_d(0) =
+      pi/3 = theta(0) at rest. The issue's single stroke (85 % / 15 %, no hold) has travelled 7.07 cm
+      at 6.6 s but is still sliding back then: from the second cycle on it travels 5.73 cm
+      per cycle. v0.1's stroke is ``reference.shape=v0.1`` (4.26 cm in 6.6 s);
+    * x_d from the cart row with Coulomb friction, stiction and the normal force N(t) that
+      theta_d gives (``reference.normal=dynamic``), the contact model's reading of mu = 0.01."""
     return RunConfig(
         plant="vibro-cart", preset="default",
         params=VibroCartParams(a2=0.0),

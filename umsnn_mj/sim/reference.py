@@ -11,12 +11,17 @@ them. With the disturbance in, q2d is the zero-dynamics response q2 itself
 follows; without it the disturbance drives q2 away and nothing in the law
 steers it back.
 
-Cart (Sec. 4.2): the paper shows theta_d only in a figure. We design a periodic,
-asymmetric pendulum motion about theta(0) = pi/3: a slow stroke (duration
-``slow``) that keeps the horizontal force on the cart below the friction limit
-mu (M + m) g, so the cart sticks, and a fast return (``fast``) that breaks
-friction, so the cart slides forward. x_d is the cart row of eq (52) along
-theta_d with the nominal Coulomb friction (constant normal force) and stiction.
+Cart (Sec. 4.2): the paper shows theta_d only in a figure and calls 6.6 s "one full
+motion cycle". Shape "cycle" (default): each 6.6 s period a slow minimum-jerk stroke
+theta_hi = pi/3 -> theta_lo = -pi/3 whose horizontal force on the cart stays below the
+friction limit (the cart sticks), a fast return that breaks friction (the cart slides
+forward), and a hold at theta_hi while the cart slides out and stops, so each cycle
+starts from rest and travels the same. theta_d(0) = pi/3 = theta(0), at rest. Shape
+"v0.1" is the reference of v0.1.0 (slow 2.2 s, fast 0.5 s, +-0.5 rad about theta(0)).
+theta_d is closed form in t. x_d is the cart row of eq (52) along theta_d with Coulomb
+friction, stiction and the normal force that theta_d gives (``normal="dynamic"``),
+integrated by :mod:`umsnn_mj.plants.stick_slip`, whose state (x, x_dot) carries across
+chunks (:class:`CartReferenceStream`).
 """
 
 from __future__ import annotations
@@ -118,23 +123,102 @@ def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
 
 # --- vibro-driven cart --------------------------------------------------------------------
 
+CART_SHAPES = ("cycle", "v0.1")
+NORMAL_FORCES = ("dynamic", "static")
+
+
 @dataclass(frozen=True)
 class CartReferenceConfig:
-    amplitude: float = 0.5  # rad, theta_d swings over theta0 +- amplitude
-    slow: float = 2.2  # s, slow stroke (friction holds the cart)
-    fast: float = 0.5  # s, fast return (friction breaks, the cart slides forward)
+    shape: str = "cycle"  # "cycle" (default) or "v0.1" (the asymmetric stroke of v0.1.0)
+    # shape "cycle": per period, a slow stroke theta_hi -> theta_lo, a fast return, a hold at theta_hi
+    period: float = 6.6  # s, one motion cycle (the paper: "6.6 s which is one full motion cycle")
+    slow_fraction: float = 0.75  # of the period: the slow stroke (friction holds the cart)
+    fast_fraction: float = 0.125  # of the period: the fast return (friction breaks); the rest holds
+    theta_hi: float = float(np.pi / 3)  # rad, where each cycle starts and ends (= theta(0))
+    theta_lo: float = float(-np.pi / 3)  # rad, the end of the slow stroke
+    blend: float = 1.0  # s, blend theta(0) - theta_hi out (quintic); no-op when q0 = theta_hi
+    # shape "v0.1": slow/fast strokes over theta0 +- amplitude, period slow + fast
+    amplitude: float = 0.5  # rad
+    slow: float = 2.2  # s
+    fast: float = 0.5  # s
+    # x_d
+    normal: str = "dynamic"  # normal force in x_d's friction: "dynamic" N(t) (the pendulum's), "static"
     x_d_disturbance: bool = False  # include tau_dn in the x_d integration
 
     def __post_init__(self) -> None:
-        for name in ("amplitude", "slow", "fast"):
+        if self.shape not in CART_SHAPES:
+            raise ConfigError(f"reference.shape = {self.shape!r}: allowed {', '.join(CART_SHAPES)}")
+        if self.normal not in NORMAL_FORCES:
+            raise ConfigError(f"reference.normal = {self.normal!r}: allowed {', '.join(NORMAL_FORCES)}")
+        for name in ("amplitude", "slow", "fast", "period"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"reference.{name} = {v!r}: must be a finite number > 0")
+        for name in ("slow_fraction", "fast_fraction"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and 0 < v < 1):
+                raise ConfigError(f"reference.{name} = {v!r}: must be in (0, 1)")
+        if self.slow_fraction + self.fast_fraction > 1 + 1e-12:
+            raise ConfigError(f"reference.slow_fraction + fast_fraction = "
+                              f"{self.slow_fraction + self.fast_fraction:g}: must be <= 1")
+        for name in ("theta_hi", "theta_lo"):
+            if not np.isfinite(getattr(self, name)):
+                raise ConfigError(f"reference.{name} = {getattr(self, name)!r}: must be finite")
+        if self.theta_hi == self.theta_lo:
+            raise ConfigError(f"reference.theta_lo = {self.theta_lo!r}: must differ from theta_hi")
+        if not (np.isfinite(self.blend) and self.blend >= 0):
+            raise ConfigError(f"reference.blend = {self.blend!r}: must be a finite number >= 0")
+
+
+def _stroke(u, a, b, T):
+    """Quintic (minimum-jerk, rest to rest) from a to b over T, at times u in [0, T]."""
+    s, ds, dds = smoothstep(u / T)
+    return a + (b - a) * s, (b - a) * ds / T, (b - a) * dds / T**2
+
+
+def theta_cycle(t, theta0: float, c: CartReferenceConfig):
+    """theta_d of shape "cycle", closed form in t (any chunk of times, in any order).
+
+    Each period: a minimum-jerk stroke theta_hi -> theta_lo over slow_fraction of it, one back
+    over fast_fraction, then theta_hi held for the rest (the cart slides out and stops there, so
+    every cycle starts from rest). The quintic strokes have zero velocity and acceleration at
+    both ends, so theta_d is C2. If theta0 != theta_hi, the offset theta0 - theta_hi is blended
+    out over ``blend`` s (quintic): theta_d(0) = theta0, theta_dot_d(0) = 0.
+    """
+    t = np.asarray(t, dtype=float)
+    T = c.period
+    Ts, Tf = c.slow_fraction * T, c.fast_fraction * T
+    u = np.mod(t, T)
+    hi, lo = c.theta_hi, c.theta_lo
+    th = np.full_like(t, hi)
+    dth = np.zeros_like(t)
+    ddth = np.zeros_like(t)
+    m = u < Ts
+    th[m], dth[m], ddth[m] = _stroke(u[m], hi, lo, Ts)
+    m = (u >= Ts) & (u < Ts + Tf)
+    th[m], dth[m], ddth[m] = _stroke(u[m] - Ts, lo, hi, Tf)
+    off = theta0 - hi
+    if off != 0.0:
+        if c.blend > 0:
+            s, ds, dds = smoothstep(t / c.blend)
+            th += off * (1 - s)
+            dth -= off * ds / c.blend
+            ddth -= off * dds / c.blend**2
+        else:
+            th += off * (t <= 0)  # no blend: theta_d(0) = theta0, then the cycle (a step)
+    return th, dth, ddth
 
 
 def theta_reference(t: np.ndarray, theta0: float, c: CartReferenceConfig):
-    """Asymmetric periodic theta_d: slow theta0 -> theta0-A (over ``slow``, half the stroke
-    at half the acceleration), then repeat
+    """theta_d, theta_dot_d, theta_ddot_d at times t, closed form (chunks need no state)."""
+    if c.shape == "cycle":
+        return theta_cycle(t, theta0, c)
+    return theta_v01(np.asarray(t, dtype=float), theta0, c)
+
+
+def theta_v01(t: np.ndarray, theta0: float, c: CartReferenceConfig):
+    """Shape "v0.1": asymmetric periodic theta_d: slow theta0 -> theta0-A (over ``slow``, half
+    the stroke at half the acceleration), then repeat
     [fast theta0-A -> theta0+A, slow theta0+A -> theta0-A]."""
     lo, hi = theta0 - c.amplitude, theta0 + c.amplitude
     th = np.empty_like(t)
@@ -143,69 +227,66 @@ def theta_reference(t: np.ndarray, theta0: float, c: CartReferenceConfig):
     t0 = c.slow
     # prefix: half a slow stroke from theta0 down to lo
     pre = t < t0
-    s, ds, dds = smoothstep(t[pre] / t0)
-    th[pre] = theta0 + (lo - theta0) * s
-    dth[pre] = (lo - theta0) * ds / t0
-    ddth[pre] = (lo - theta0) * dds / t0**2
+    th[pre], dth[pre], ddth[pre] = _stroke(t[pre], theta0, lo, t0)
     period = c.fast + c.slow
     tp = np.mod(t[~pre] - t0, period)
     fast = tp < c.fast
     th_p = np.empty_like(tp)
     dth_p = np.empty_like(tp)
     ddth_p = np.empty_like(tp)
-    s, ds, dds = smoothstep(tp[fast] / c.fast)
-    th_p[fast] = lo + (hi - lo) * s
-    dth_p[fast] = (hi - lo) * ds / c.fast
-    ddth_p[fast] = (hi - lo) * dds / c.fast**2
-    s, ds, dds = smoothstep((tp[~fast] - c.fast) / c.slow)
-    th_p[~fast] = hi + (lo - hi) * s
-    dth_p[~fast] = (lo - hi) * ds / c.slow
-    ddth_p[~fast] = (lo - hi) * dds / c.slow**2
+    th_p[fast], dth_p[fast], ddth_p[fast] = _stroke(tp[fast], lo, hi, c.fast)
+    th_p[~fast], dth_p[~fast], ddth_p[~fast] = _stroke(tp[~fast] - c.fast, hi, lo, c.slow)
     th[~pre], dth[~pre], ddth[~pre] = th_p, dth_p, ddth_p
     return th, dth, ddth
 
 
-def stick_slip_cart(t, th, dth, ddth, p: cart.VibroCartParams, *, x0=0.0, v0=0.0,
-                    disturbance=False, normal="static"):
-    """Cart row of eq (52) under a prescribed theta(t), Coulomb friction with stiction.
+class CartReferenceStream:
+    """q_d for the cart chunk by chunk: theta_d in closed form, x_d by the stick-slip model.
 
-    normal="static": N = (M + m) g (the nominal model); "dynamic": N(t) from the bob's
-    vertical acceleration. Semi-implicit Euler on the grid; a velocity sign change
-    within a step ends in sticking. Returns x, xdot, xddot.
+    x_d is the cart row of eq (52) along theta_d with Coulomb friction and stiction
+    (:mod:`umsnn_mj.plants.stick_slip`), the normal force N(t) that theta_d gives
+    (``normal="dynamic"``) or (M + m) g. The state carried between chunks is (t, x, x_dot):
+    ``next(t)`` for consecutive pieces of a grid gives the same bits as one call on the grid.
     """
-    n = len(t)
-    x = np.empty(n)
-    v = np.empty(n)
-    a = np.zeros(n)
-    x[0], v[0] = x0, v0
-    mass = p.M + p.m
-    for i in range(n - 1):
-        h = t[i + 1] - t[i]
-        P = cart.drive_force(th[i], dth[i], ddth[i], p)
-        if disturbance:
-            P -= cart.disturbance(t[i], p)[1]
-        N = mass * p.g if normal == "static" else cart.normal_force(th[i], dth[i], ddth[i], p)
-        fmax = p.mu * max(N, 0.0)
-        P_total = P - p.fv_cart * v[i]
-        if v[i] == 0.0 and abs(P_total) <= fmax:
-            acc = 0.0
-        else:
-            direction = np.sign(v[i]) if v[i] != 0.0 else np.sign(P_total)
-            acc = (P_total - fmax * direction) / mass
-        vn = v[i] + h * acc
-        if v[i] != 0.0 and np.sign(vn) != np.sign(v[i]):
-            vn = 0.0
-        elif v[i] == 0.0 and np.sign(vn) != np.sign(P_total):
-            vn = 0.0
-        a[i] = acc
-        v[i + 1] = vn
-        x[i + 1] = x[i] + h * vn
-    return x, v, a
+
+    def __init__(self, q0, c: CartReferenceConfig, nominal: cart.VibroCartParams):
+        from umsnn_mj.plants import stick_slip  # numba: imported when a cart reference is built
+
+        self._ss = stick_slip
+        self.c, self.p, self.theta0 = c, nominal, float(q0[0])
+        self.t, self.x, self.v = None, float(q0[1]), 0.0
+        self._PF = None  # forcing at self.t (a function of self.t alone)
+        self.slips = 0
+
+    def _forcing(self, t, th, dth, ddth):
+        extra = -cart.disturbance(t, self.p)[1] if self.c.x_d_disturbance else 0.0
+        return self._ss.forcing(th, dth, ddth, self.p, normal=self.c.normal, extra=extra)
+
+    def next(self, t) -> "Reference":
+        """Reference at the times t (increasing; after the previous chunk's last time)."""
+        t = np.ascontiguousarray(t, dtype=float)
+        th, dth, ddth = theta_reference(t, self.theta0, self.c)
+        P, F = self._forcing(t, th, dth, ddth)
+        n = len(t)
+        x, v, a = np.empty(n), np.empty(n), np.empty(n)
+        mass, fv = self.p.M + self.p.m, self.p.fv_cart
+        if self.t is None:  # the first point is the initial state
+            xs, vs, b = self._ss.stick_slip_run(self.x, self.v, t, P, F, mass, fv, x, v, a)
+        else:  # continue from the last point of the previous chunk
+            if not t[0] > self.t:
+                raise ValueError(f"chunk starts at t = {t[0]!r}, not after {self.t!r}")
+            tt = np.concatenate(([self.t], t))
+            PP = np.concatenate(([self._PF[0]], P))
+            FF = np.concatenate(([self._PF[1]], F))
+            x1, v1, a1 = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
+            xs, vs, b = self._ss.stick_slip_run(self.x, self.v, tt, PP, FF, mass, fv, x1, v1, a1)
+            x[:], v[:], a[:] = x1[1:], v1[1:], a1[1:]
+        self.t, self.x, self.v, self._PF = float(t[-1]), float(xs), float(vs), (P[-1], F[-1])
+        self.slips += int(b)
+        return Reference(t=t, q_d=np.column_stack((th, x)), qdot_d=np.column_stack((dth, v)),
+                         qddot_d=np.column_stack((ddth, a)))
 
 
 def cart_reference(t: np.ndarray, q0, c: CartReferenceConfig, nominal: cart.VibroCartParams) -> Reference:
-    """theta_d designed here; x_d from the cart row with the nominal model."""
-    th, dth, ddth = theta_reference(t, q0[0], c)
-    x, v, a = stick_slip_cart(t, th, dth, ddth, nominal, x0=q0[1], disturbance=c.x_d_disturbance)
-    return Reference(t=t, q_d=np.column_stack((th, x)), qdot_d=np.column_stack((dth, v)),
-                     qddot_d=np.column_stack((ddth, a)))
+    """theta_d designed here; x_d from the stick-slip model with the nominal parameters."""
+    return CartReferenceStream(q0, c, nominal).next(t)
