@@ -92,6 +92,22 @@ def test_cart_friction_pass():
     motions = res["details"]["motions"]
     assert motions["sub-threshold"]["max_drive_over_limit"] < 1.0
     assert motions["supra-threshold"]["max_drive_over_limit"] > 1.5
+    # one cycle of the default theta_d: the cart and the stick-slip model (x_d's) agree to 3 %
+    cyc = default["default cycle"]
+    assert 0.0595 < cyc["analytic_x_end"] < 0.0805  # m; measured 6.99 cm
+    assert abs(cyc["rel_diff_vs_analytic"]) < cc.TOL_CYCLE_REL  # measured +1.69 %
+    assert cyc["slips"] == 2  # the breakaway and the reversal
+
+
+def test_cross_check_and_x_d_use_one_integrator():
+    """The cross-check's analytic cart is x_d's integrator on the same grid: the same bits."""
+    from umsnn_mj.plants.vibro_cart import VibroCartParams
+    from umsnn_mj.sim.reference import CartReferenceConfig, cart_reference
+
+    p = VibroCartParams(a2=0.0)
+    r = cc.analytic_stick_slip_cart(cc.ReferenceMotion(), p, 6.6, normal="contact")
+    x_d = cart_reference(r["t"], (np.pi / 3, 0.0), CartReferenceConfig(), p).q_d[:, 1]
+    np.testing.assert_array_equal(r["x"], x_d)
 
 
 def test_analytic_stick_slip_cart_sticks_below_limit():

@@ -34,9 +34,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from umsnn_mj.errors import ConfigError, ToleranceError
-from umsnn_mj.plants import get_plant, vibro_cart
+from umsnn_mj.plants import get_plant, stick_slip, vibro_cart
 from umsnn_mj.plants.manipulator import ManipulatorParams
 from umsnn_mj.plants.vibro_cart import VibroCartParams
+from umsnn_mj.sim.reference import CartReferenceConfig, theta_reference
 
 MIN_STATES = 100
 
@@ -91,6 +92,13 @@ REASON_TRAVEL = (
 REASON_EXCURSION = (
     "elastic, periodic give of the soft friction (solref 0.02 s) at the drive frequency, "
     "not creep: measured 2.5e-6 m contact, 1.7e-5 m frictionloss; ~4x / 3x margin"
+)
+TOL_CYCLE_REL = 0.03
+REASON_CYCLE = (
+    "one cycle of the default theta_d vs stick-slip (same normal-force reading): the soft friction "
+    "(solref 0.02 s) turns round ~11 ms (at 8 mm/s) before x_dot reaches 0 at the cycle's reversal, "
+    "so the cart slides back less: measured +1.69 % contact, +1.73 % frictionloss, in proportion to the "
+    "contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the issue's bar"
 )
 # Settings whose figures are checked, with their excursion tolerance (m).
 CART_CHECKED = {"contact elliptic+noslip20 (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}
@@ -592,6 +600,21 @@ class PendulumMotion:
     theta_c: float = 0.0  # rad, centre (upright)
     ramp: float = 1.0  # s
 
+    def sample(self, t):
+        """(theta, theta_dot, theta_ddot) on an array of times (the same formulas as ``__call__``)."""
+        t = np.asarray(t, dtype=float)
+        w, Q, b = self.w, self.Q, self.beta
+        u = w * t
+        A = Q / w**2
+        h = A * (np.sin(u) + 0.25 * b * (np.cos(2 * u) - 1.0))
+        hd = A * w * (np.cos(u) - 0.5 * b * np.sin(2 * u))
+        hdd = -Q * (np.sin(u) + b * np.cos(2 * u))
+        r = np.clip(t / self.ramp, 0.0, 1.0)
+        s = r**3 * (10 - 15 * r + 6 * r**2)
+        sd = 30 * r**2 * (1 - r) ** 2 / self.ramp
+        sdd = 60 * r * (1 - r) * (1 - 2 * r) / self.ramp**2
+        return (self.theta_c + s * h, sd * h + s * hd, sdd * h + 2 * sd * hd + s * hdd)
+
     def __call__(self, t: float):
         """(theta, theta_dot, theta_ddot) at t."""
         w, Q, b = self.w, self.Q, self.beta
@@ -628,74 +651,43 @@ def cart_motions(p: VibroCartParams | None = None) -> dict[str, PendulumMotion]:
     }
 
 
+@dataclasses.dataclass(frozen=True)
+class ReferenceMotion:
+    """The cart's theta_d (:func:`umsnn_mj.sim.reference.theta_reference`) as a prescribed motion."""
+
+    config: CartReferenceConfig = CartReferenceConfig()
+    theta0: float = float(np.pi / 3)
+
+    def sample(self, t):
+        return theta_reference(np.asarray(t, dtype=float), self.theta0, self.config)
+
+    def __call__(self, t: float):
+        th, thd, thdd = self.sample(np.array([float(t)]))
+        return float(th[0]), float(thd[0]), float(thdd[0])
+
+
+SS_STEP = 2e-5  # s, grid of the stick-slip reference (the cart runner's step); error O(h^2)
+
+
 def analytic_stick_slip_cart(motion, p: VibroCartParams, duration: float, *,
-                             normal: str = "contact", rtol=1e-10, atol=1e-13) -> dict:
-    """The cart row of eq (52) with dry friction, theta(t) prescribed.
+                             normal: str = "contact", step: float = SS_STEP) -> dict:
+    """The cart row of eq (52) with dry friction, theta(t) prescribed: the package's one
+    stick-slip integrator (:mod:`umsnn_mj.plants.stick_slip`, the one that builds x_d).
 
     (M + m) xdd = P(t) - f, P = drive_force(theta, thd, thdd); the cart sticks while
     xdot = 0 and |P| <= mu N, else slides with f = mu N sgn(xdot). N is
     ``normal_force(...)`` (``normal="contact"``) or (M + m) g (``"constant"``).
-    Event-based: each slide ends when xdot returns to 0, each stick when |P| reaches
-    mu N. Returns x(T), its max |x|, the number of slips, and a time grid of x.
+    ``motion.sample(t)`` gives theta and its derivatives on the grid of ``step``.
+    Returns x(T), its max |x|, the number of slips, and the grid and x on it.
     """
-    Mt = p.M + p.m
-
-    def P(t):
-        return vibro_cart.drive_force(*motion(t), p)
-
-    def mu_n(t):
-        if normal == "constant":
-            return p.coulomb_force
-        return p.mu * vibro_cart.normal_force(*motion(t), p)
-
-    t, x, xd = 0.0, 0.0, 0.0
-    sliding = 0.0  # 0: stuck; +-1: direction of sliding
-    slips, x_max = 0, 0.0
-    samples_t, samples_x = [0.0], [0.0]
-    max_step = 2e-3  # s, so no peak of the 1 Hz drive is stepped over
-    segments = 0
-    while t < duration:
-        segments += 1
-        if segments > 100_000:
-            raise RuntimeError(f"cart stick-slip integration stalled at t = {t:.6g} s")
-        if sliding == 0.0:
-            def ev(tt, yy):
-                return abs(P(tt)) - mu_n(tt)
-            ev.terminal, ev.direction = True, 1.0
-            sol = solve_ivp(lambda tt, yy: [0.0], (t, duration), [0.0], events=ev,
-                            max_step=max_step, rtol=rtol, atol=atol)
-            t1 = float(sol.t[-1])
-            samples_t.append(t1)
-            samples_x.append(x)
-            if sol.status == 1:
-                sliding = float(np.sign(P(t1)))
-                slips += 1
-            t = t1
-        else:
-            s = sliding
-
-            def rhs(tt, yy, s=s):
-                return [yy[1], (P(tt) - s * mu_n(tt)) / Mt]
-
-            def ev(tt, yy):
-                return yy[1]
-            ev.terminal, ev.direction = True, -s
-            sol = solve_ivp(rhs, (t, duration), [x, xd], method="DOP853", events=ev,
-                            max_step=max_step, rtol=rtol, atol=atol)
-            x, xd = float(sol.y[0, -1]), float(sol.y[1, -1])
-            x_max = max(x_max, float(np.abs(sol.y[0]).max()))
-            samples_t += sol.t[1:].tolist()
-            samples_x += sol.y[0, 1:].tolist()
-            t = float(sol.t[-1])
-            if sol.status == 1:
-                xd = 0.0
-                # sticks unless the drive still exceeds the friction limit (then reverses)
-                if abs(P(t)) > mu_n(t):
-                    sliding = float(np.sign(P(t)))
-                else:
-                    sliding = 0.0
-    return {"x_end": x, "x_max": x_max, "slips": slips,
-            "t": np.array(samples_t), "x": np.array(samples_x)}
+    if normal not in ("contact", "constant"):
+        raise ConfigError(f"normal = {normal!r}: allowed contact, constant")
+    n = int(round(duration / step))
+    t = np.arange(n + 1) * (duration / n)
+    th, thd, thdd = motion.sample(t)
+    x, _, _, slips = stick_slip.integrate(t, th, thd, thdd, p,
+                                          normal="dynamic" if normal == "contact" else "static")
+    return {"x_end": float(x[-1]), "x_max": float(np.abs(x).max()), "slips": slips, "t": t, "x": x}
 
 
 # Friction settings for the MuJoCo cart: (label, friction_model, cone, noslip_iterations)
@@ -711,7 +703,8 @@ KP, KD = 1e4, 2e2  # 1/s^2, 1/s: computed-torque gains (critically damped, 100 r
 
 def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, cone=None,
                              noslip_iterations=None, timestep=None, settle: float = 0.3) -> dict:
-    """MuJoCo cart whose pendulum follows ``motion`` by a stiff computed-torque law.
+    """MuJoCo cart whose pendulum follows ``motion`` (``motion.sample(t)`` on the step grid) by a
+    stiff computed-torque law.
 
     tau = m l^2 (thdd_r + Kp e + Kd e_dot) - m l cos(th) xdd - m g l sin(th) + k th + c thd,
     the pendulum row of eq (52) with the cart acceleration of the previous step.
@@ -744,13 +737,12 @@ def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, con
     xs = np.empty(n + 1)
     xs[0] = 0.0
     track = 0.0
+    th_r, thd_r, thdd_r = (a.tolist() for a in motion.sample(np.arange(n + 1) * dt))
     for k in range(n):
-        t = k * dt
-        ref = motion(t)
-        data.ctrl[0] = torque(ref, data.qacc[vx])
+        data.ctrl[0] = torque((th_r[k], thd_r[k], thdd_r[k]), data.qacc[vx])
         mujoco.mj_step(model, data)
         xs[k + 1] = data.qpos[qx] - x0
-        track = max(track, abs(motion(t + dt)[0] - data.qpos[qth]))
+        track = max(track, abs(th_r[k + 1] - data.qpos[qth]))
     return {"x_end": float(xs[-1]), "x_max": float(np.abs(xs).max()), "track_err": track,
             "timestep": dt, "t": np.arange(n + 1) * dt, "x": xs}
 
@@ -783,8 +775,8 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
                "models": {}}
     for mname, motion in motions.items():
         ts = np.linspace(0.0, duration, 20001)
-        Pmax = max(abs(vibro_cart.drive_force(*motion(t), p)) for t in ts)
-        Nmin = min(vibro_cart.normal_force(*motion(t), p) for t in ts)
+        Pmax = float(np.abs(vibro_cart.drive_force(*motion.sample(ts), p)).max())
+        Nmin = float(vibro_cart.normal_force(*motion.sample(ts), p).min())
         details["motions"][mname] = {"Q": motion.Q, "w": motion.w, "beta": motion.beta,
                                      "ramp": motion.ramp, "max_drive_N": Pmax,
                                      "max_drive_over_limit": Pmax / p.coulomb_force,
@@ -830,6 +822,24 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
                          f"(drive {sup_ratio:.2f} limit)",
                          abs(sup["x_end"] - ref), tol if checked else float("inf"), unit="m",
                          reason=REASON_TRAVEL if checked else info))
+    # one cycle of the default reference (its reversal is what the sinusoids above do not have)
+    cyc = ReferenceMotion()
+    period = cyc.config.period
+    for label, fm, cone, noslip in settings:
+        if label not in CART_CHECKED:
+            continue
+        normal = "contact" if fm == "contact" else "constant"
+        ref = analytic_stick_slip_cart(cyc, p, period, normal=normal)
+        r = simulate_prescribed_cart(cyc, dataclasses.replace(p, friction_model=fm), period,
+                                     cone=cone, noslip_iterations=noslip, timestep=timestep)
+        rel = r["x_end"] / ref["x_end"] - 1.0
+        details["models"][label]["default cycle"] = {
+            "x_end": r["x_end"], "analytic_x_end": ref["x_end"], "slips": ref["slips"],
+            "rel_diff_vs_analytic": rel, "track_err": r["track_err"]}
+        rows.append(_row("cart travel", f"{label}, default theta_d",
+                         f"one {period:g} s cycle: x {r['x_end']:+.5f} m vs stick-slip N {normal} "
+                         f"{ref['x_end']:+.5f} m (relative)", abs(rel), TOL_CYCLE_REL,
+                         reason=REASON_CYCLE))
     a_c = analytic[("contact", "supra-threshold")]["x_end"]
     a_k = analytic[("constant", "supra-threshold")]["x_end"]
     details["analytic_contact_minus_constant"] = a_c - a_k
