@@ -20,7 +20,7 @@ from umsnn_mj.errors import ConfigError
 from umsnn_mj.log import read_log
 from umsnn_mj.sim import runner
 from umsnn_mj.sim.config import apply_overrides
-from umsnn_mj.sim.metrics import compute_metrics
+from umsnn_mj.sim.metrics import cart_cycle, compute_metrics
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.reference import cart_reference, manipulator_reference, reference_stream
 from umsnn_mj.sim.run import (RunStoppedError, estimate_log_bytes, run_to_dir, simulate_logged,
@@ -87,7 +87,8 @@ def test_online_metrics_equal_offline(plant, preset):
     r = simulate(cfg, keep=True)
     s = cfg.sim
     off = compute_metrics(r.topics, plant=plant, settle_time=s.settle_time, band=s.band,
-                          diverged=r.diverged, t_diverged=r.t_diverged, tau_alarm=s.tau_alarm)
+                          diverged=r.diverged, t_diverged=r.t_diverged, tau_alarm=s.tau_alarm,
+                          cycle=cart_cycle(cfg.reference) if plant == "vibro-cart" else None)
     on = {k: v for k, v in r.metrics.items() if k != "reason"}
     assert on.keys() == off.keys()
     for k, v in off.items():
@@ -316,3 +317,36 @@ def test_full_disk_stops_cleanly_with_data_so_far(tmp_path):
         assert len(log["/state"]["t"]) > 1000 and log.status.get("stopped_by", "ENOSPC") == "ENOSPC"
     finally:
         subprocess.run(["umount", str(disk)], capture_output=True)
+
+
+@pytest.mark.parametrize("n", [1, 2, 329_999, 330_000, 330_001, 990_000, 1_000_003])
+def test_online_metrics_equal_offline_on_any_split(n):
+    """Synthetic streams (NaN torques, several cart cycles of 330 000 steps, boundaries at
+    every place a cycle or the settle window can fall) split into random chunks."""
+    from umsnn_mj.sim.metrics import OnlineMetrics
+
+    rng = np.random.default_rng(n)
+    dt = 2e-5
+    t = np.arange(n) * dt
+    q = np.cumsum(rng.normal(size=(n, 2)) * 1e-4, axis=0)
+    e = rng.normal(size=(n, 2)) * 0.03
+    tau = rng.normal(size=n)
+    tau[rng.random(n) < 1e-3] = np.nan
+    chi, hat = rng.normal(size=n), rng.normal(size=n)
+    topics = {"/state": {"t": t, "q": q}, "/errors": {"q_tilde": e}, "/control": {"tau": tau},
+              "/nn": {"chi": chi, "chi_hat": hat}}
+    kw = dict(plant="vibro-cart", settle_time=1.0, band=0.05)
+    off = compute_metrics(topics, **kw, tau_alarm=2.5, cycle=6.6)
+    om = OnlineMetrics(dt=dt, **kw, tau_alarm=2.5, cycle=6.6)
+    k = 0
+    while k < n:
+        m = min(n - k, int(rng.integers(1, 200_000)))
+        om.update(k, t[k:k + m], q[k:k + m], e[k:k + m], tau[k:k + m], chi[k:k + m], hat[k:k + m])
+        k += m
+    on = om.result()
+    assert on.keys() == off.keys()
+    for key, v in off.items():
+        if isinstance(v, float):
+            assert on[key] == pytest.approx(v, rel=1e-12, abs=1e-300), key  # sums in another order
+        else:
+            assert on[key] == v, key

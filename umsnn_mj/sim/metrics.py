@@ -36,12 +36,43 @@ def joint_names(plant: str) -> tuple[str, str]:
     return ("q1", "q2") if plant == "manipulator" else ("theta", "x")
 
 
+def cart_cycle(reference: dict | object) -> float | None:
+    """The cart reference's motion cycle in s (shape "cycle"), else None; from a config or a dict."""
+    get = reference.get if isinstance(reference, dict) else lambda k, d=None: getattr(reference, k, d)
+    return float(get("period")) if get("shape", "cycle") == "cycle" and get("period") else None
+
+
+def cycle_travel(t, x, cycle: float) -> np.ndarray:
+    """The cart's travel over each complete cycle [k T, (k + 1) T] of the record.
+
+    The record ends one step before the last boundary (it holds the state before each
+    step); that boundary uses the last record, which falls in the hold, where the cart rests.
+    """
+    if len(t) < 2:
+        return np.zeros(0)
+    dt = float(t[1] - t[0])
+    per = int(round(cycle / dt))
+    k = int((len(t) + 1) // per) if per > 0 else 0
+    idx = np.minimum(np.arange(k + 1) * per, len(t) - 1)
+    return np.diff(x[idx])
+
+
+def _cycle_metrics(c: np.ndarray) -> dict:
+    mean = float(c.mean()) if len(c) else None
+    return {"cart_cycles": int(len(c)), "cart_travel_cycle_mean": mean,
+            "cart_travel_cycle_min": float(c.min()) if len(c) else None,
+            "cart_travel_cycle_max": float(c.max()) if len(c) else None,
+            "cart_travel_cycle_spread": float(np.abs(c / mean - 1).max()) if len(c) and mean else None}
+
+
 def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float,
                     diverged: bool = False, t_diverged: float | None = None,
-                    tau_alarm: float | None = None) -> dict:
+                    tau_alarm: float | None = None, cycle: float | None = None) -> dict:
     """RMS/IAE/max error per joint after ``settle_time``, settling time into ``band``,
     torque min/max and total variation, the first time |tau| exceeds ``tau_alarm``, the NN's
-    relative error, cart displacement and mean speed, divergence."""
+    relative error, cart displacement and mean speed, divergence; for the cart with a
+    ``cycle`` (s), the travel per complete cycle: mean, min, max and spread
+    (max |travel / mean - 1|)."""
     t = topics["/state"]["t"]
     e = topics["/errors"]["q_tilde"]
     tau = topics["/control"]["tau"]
@@ -80,6 +111,8 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
         out["cart_displacement"] = disp
         span = float(t[-1] - t[0]) + dt
         out["cart_mean_speed"] = disp / span if span > 0 else 0.0
+    if plant == "vibro-cart":
+        out.update(_cycle_metrics(cycle_travel(t, q[:, 1], cycle) if (cycle and len(t)) else np.zeros(0)))
     out["settle_time"] = settle_time
     out["band"] = band
     return out
@@ -94,9 +127,12 @@ class OnlineMetrics:
     """
 
     def __init__(self, *, plant: str, dt: float, settle_time: float, band: float,
-                 tau_alarm: float | None = None):
+                 tau_alarm: float | None = None, cycle: float | None = None):
         self.plant, self.dt, self.settle_time, self.band = plant, float(dt), settle_time, band
-        self.tau_alarm = tau_alarm
+        self.tau_alarm, self.cycle = tau_alarm, cycle
+        # the cart's x at every cycle boundary k T (one value per cycle: O(cycles), tiny)
+        self.per = int(round(cycle / self.dt)) if (cycle and plant == "vibro-cart") else 0
+        self.x_bounds: list[float] = []
         self.n = 0
         self.sq = np.zeros(2)  # sums over t >= settle_time: e^2, |e|, and max |e|
         self.ab = np.zeros(2)
@@ -147,6 +183,8 @@ class OnlineMetrics:
             ok = np.isfinite(chi) & np.isfinite(chi_hat)
             self.chi2 += float(np.sum(chi[ok] ** 2))
             self.err2 += float(np.sum((chi[ok] - chi_hat[ok]) ** 2))
+        if self.per > 0:
+            self.x_bounds.extend(q[(-k0) % self.per::self.per, 1].tolist())
         self.n += n
 
     def result(self, *, diverged: bool = False, t_diverged: float | None = None) -> dict:
@@ -179,9 +217,20 @@ class OnlineMetrics:
             out["cart_displacement"] = disp
             span = self.t_last - self.t_first + dt
             out["cart_mean_speed"] = disp / span if span > 0 else 0.0
+        if self.plant == "vibro-cart":
+            out.update(_cycle_metrics(self._cycle_travel()))
         out["settle_time"] = self.settle_time
         out["band"] = self.band
         return out
+
+    def _cycle_travel(self) -> np.ndarray:
+        """As :func:`cycle_travel` on the whole record: boundary k T is x[min(k per, n - 1)]."""
+        n, per = self.n, self.per
+        if per <= 0 or n < 2:
+            return np.zeros(0)
+        k = (n + 1) // per
+        x = [self.x_bounds[j] if j * per < n else float(self.q_last[1]) for j in range(k + 1)]
+        return np.diff(np.array(x))
 
 
 def claims_table(metrics: dict, plant: str) -> list[tuple[str, str, str]]:
@@ -206,6 +255,11 @@ def claims_table(metrics: dict, plant: str) -> list[tuple[str, str, str]]:
         rows.append(("cart displacement", "about 7 cm in 6.6 s",
                      f"{fmt(None if metrics.get('cart_displacement') is None else 100 * metrics['cart_displacement'], ' cm')}"
                      f" in {metrics['t_end']:.3g} s"))
+        if metrics.get("cart_cycles"):
+            rows.append(("cart travel per motion cycle", "about 7 cm (one cycle: 6.6 s)",
+                         f"{fmt(100 * metrics['cart_travel_cycle_mean'], ' cm')} mean over "
+                         f"{metrics['cart_cycles']} cycle(s), spread "
+                         f"{fmt(100 * metrics['cart_travel_cycle_spread'], ' %')}"))
         rows.append((f"max |theta error| after {metrics['settle_time']:g} s", "tracks",
                      fmt(metrics.get("max_theta"), " rad")))
         rows.append(("torque range", "bounded",

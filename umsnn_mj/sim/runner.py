@@ -31,7 +31,7 @@ from umsnn_mj.errors import ConfigError
 from umsnn_mj.log.schema import TOPICS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
-from umsnn_mj.sim.metrics import OnlineMetrics
+from umsnn_mj.sim.metrics import OnlineMetrics, cart_cycle
 from umsnn_mj.sim.reference import reference_stream
 
 CHUNK_STEPS = 10_000  # control steps per chunk, at most
@@ -234,7 +234,8 @@ class Simulation:
         self.chunk = chunk_steps(cfg.sim.control_every)
         self.buf = np.zeros((min(self.chunk, max(self.n, 1)), self.width))
         self.metrics = OnlineMetrics(plant=cfg.plant, dt=self.dt_c, settle_time=cfg.sim.settle_time,
-                                     band=cfg.sim.band, tau_alarm=cfg.sim.tau_alarm)
+                                     band=cfg.sim.band, tau_alarm=cfg.sim.tau_alarm,
+                                     cycle=cart_cycle(cfg.reference) if cfg.plant == "vibro-cart" else None)
         self.k = 0  # control steps done
         self.reason, self.t_diverged = "", None
         self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
