@@ -4,12 +4,31 @@ Errors a user can fix (:class:`umsnn_mj.errors.UmsnnError`) become one line on
 stderr and a non-zero exit code (the error's ``exit_code``).
 """
 
+
+
 from __future__ import annotations
 
 import argparse
 import sys
 
 from umsnn_mj.errors import UmsnnError
+
+DESCRIPTION = """\
+The adaptive neural-network tracking controller of "Adaptive neural network tracking control
+for underactuated systems with matched and mismatched disturbances" (Nonlinear Dyn., 2019), in
+MuJoCo, on its two plants: a two-link arm with a passive elbow (manipulator) and a
+pendulum-driven cart (vibro-cart)."""
+
+EPILOG = """\
+examples:
+  umsnn-mj run manipulator                      the paper's arm scenario, default preset
+  umsnn-mj run vibro-cart --duration 66 --video ten motion cycles, and a video of them
+  umsnn-mj config manipulator                   every --set key: value, default, allowed, unit
+  umsnn-mj run manipulator --live --realtime    watch it in Foxglove while it runs
+  umsnn-mj report                               the paper's claims beside what we measure
+
+exit codes: 0 ok, 1 a check failed or a run stopped on an error, 2 bad input,
+3 a run diverged, 129/130/143 a run stopped by SIGHUP/SIGINT/SIGTERM (its data kept)."""
 
 PLANT_NAMES = ("manipulator", "vibro-cart")
 
@@ -26,7 +45,8 @@ def _plant_arg(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="umsnn-mj", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="umsnn-mj", description=DESCRIPTION, epilog=EPILOG,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
@@ -103,6 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="png, pdf or svg (repeat; default png and pdf)")
     p.add_argument("--allow-partial", action="store_true",
                    help="accept truncated logs (killed runs) and use the whole steps they hold")
+
+    p = sub.add_parser("config", help="print the resolved config: every --set key with its value, "
+                                      "default, allowed values and unit")
+    _plant_arg(p)
+    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field (as for run)")
+    p.add_argument("--json", action="store_true", help="the resolved config as JSON (config.json's form)")
 
     p = sub.add_parser("layout", help="write the Foxglove layout (3D scene and plots) for a plant's logs")
     p.add_argument("plant", nargs="?", choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}",
@@ -208,6 +236,11 @@ def _dispatch(args) -> int:
         for w in written:
             print(w)
         return 0
+    if args.command == "config":
+        from umsnn_mj.sim.describe import config_cli
+
+        return config_cli(plant=args.plant, preset=args.preset, overrides=args.overrides,
+                          as_json=args.json)
     if args.command == "layout":
         from pathlib import Path
 

@@ -76,7 +76,7 @@ class ControllerConfig:
     mu0: float = 0.1  # mu(t) = mu0 exp(-mu_decay t) (25e, 25f)
     mu_decay: float = 0.1  # 1/s
     W_N: float = 10.0  # bound on tr(W_hat^T W_hat) (28, 40e)
-    projection: Literal["proof", "printed", "off"] = "proof"
+    projection: Literal["proof", "printed", "off"] = "proof"  # labels of eq 28/40e: the proof's, as printed, none
     n_nodes: int = 11  # RBF nodes k
     rbf_span: float = 2.0  # centres on the diagonal, c_i in [-span, span]
     rbf_width: float = 3.0  # common width b of eq (10)

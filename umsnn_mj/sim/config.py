@@ -33,7 +33,7 @@ class SimConfig:
 
     duration: float = 60.0  # s
     timestep: float = 1e-3  # s, MuJoCo physics step
-    integrator: str = "rk4"  # euler, rk4, implicit, implicitfast
+    integrator: typing.Literal["euler", "rk4", "implicit", "implicitfast"] = "rk4"  # MuJoCo's integrator
     control_every: int = 1  # physics steps per control step (control period = timestep * this)
     disturbance: bool = True  # apply tau_d(t) through qfrc_applied
     tau_max: float = 1e4  # N m, |tau| beyond this stops the run as diverged
@@ -89,17 +89,17 @@ class RunConfig:
 
     plant: str = "manipulator"
     preset: str = "default"
-    seed: int = 0
+    seed: int = 0  # the run's seed (recorded; randomised studies and perturbations draw from it)
     params: Any = field(default_factory=ManipulatorParams)  # nominal plant (the designer's model)
     model_error_pct: dict = field(default_factory=dict)  # field -> % error applied to MuJoCo only
-    law: str = "adaptive-nn"  # adaptive-nn (the paper's), pd, computed-torque (baselines)
+    law: typing.Literal["adaptive-nn", "pd", "computed-torque"] = "adaptive-nn"  # the paper's, or a baseline
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     reference: Any = field(default_factory=ManipulatorReferenceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     log: LogConfig = field(default_factory=LogConfig)
-    q0: tuple[float, float] = (0.09, -0.09)
-    qd0: tuple[float, float] = (0.0, 0.0)
+    q0: tuple[float, float] = (0.09, -0.09)  # rad (cart: rad, m), initial [q_c, q_n]
+    qd0: tuple[float, float] = (0.0, 0.0)  # rad/s (cart: rad/s, m/s), initial velocities
     mjcf: str = ""  # path of a user MJCF for the plant ("" = the shipped model); params still apply
 
     def __post_init__(self) -> None:

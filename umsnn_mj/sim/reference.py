@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numba
 import numpy as np
@@ -138,7 +139,7 @@ NORMAL_FORCES = ("dynamic", "static")
 
 @dataclass(frozen=True)
 class CartReferenceConfig:
-    shape: str = "cycle"  # "cycle" (default) or "v0.1" (the asymmetric stroke of v0.1.0)
+    shape: Literal["cycle", "v0.1"] = "cycle"  # one motion cycle (default), or v0.1.0's asymmetric stroke
     # shape "cycle": per period, a slow stroke theta_hi -> theta_lo, a fast return, a hold at theta_hi
     period: float = 6.6  # s, one motion cycle (the paper: "6.6 s which is one full motion cycle")
     slow_fraction: float = 0.75  # of the period: the slow stroke (friction holds the cart)
@@ -151,7 +152,7 @@ class CartReferenceConfig:
     slow: float = 2.2  # s
     fast: float = 0.5  # s
     # x_d
-    normal: str = "dynamic"  # normal force in x_d's friction: "dynamic" N(t) (the pendulum's), "static"
+    normal: Literal["dynamic", "static"] = "dynamic"  # x_d's friction normal force: N(t) (the pendulum's), or (M + m) g
     x_d_disturbance: bool = False  # include tau_dn in the x_d integration
 
     def __post_init__(self) -> None:

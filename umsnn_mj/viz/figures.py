@@ -169,8 +169,9 @@ def _check_plants(logs: Sequence[RunLog]) -> str:
             raise LogError(f"log {log.path}: config has no 'plant'")
         plants.append(log.plant)
     if len(set(plants)) > 1:
-        mix = ", ".join(f"{Path(str(lg.path)).name or lg.path}={p}" for lg, p in zip(logs, plants))
-        raise LogError(f"cannot overlay logs of different plants in one figure ({mix})")
+        mix = ", ".join(f"{lg.path} is {p}" for lg, p in zip(logs, plants))
+        raise LogError(f"cannot overlay logs of different plants in one figure ({mix}): "
+                       "plot each plant's logs separately")
     return plants[0]
 
 

@@ -170,6 +170,10 @@ def make_renderer(model, *, height: int, width: int):
         raise  # size larger than the offscreen buffer: a caller bug, keep mujoco's message
     except Exception as exc:  # ImportError / RuntimeError / GLError from the backend
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        if "framebuffer is not complete" in first.lower():  # the GL works; the size does not
+            raise UmsnnError(
+                f"a {width} x {height} frame is larger than this OpenGL's offscreen framebuffer "
+                f"allows ({first}); use a smaller --width/--height (e.g. 1920 x 1080)") from None
         raise GLBackendError(
             f"cannot create an OpenGL context with MUJOCO_GL={backend or 'default'!r} ({first}); "
             + INSTALL_HINT
