@@ -27,7 +27,7 @@ def test_config_lists_every_key_set_accepts(plant, capsys):
     assert apply_overrides(cfg, [f"{r['key']}={r['value']}" for r in rows
                                  if "<" not in r["key"] and r["key"] != "mjcf"]) == cfg
     n_fields = sum(len(getattr(type(getattr(cfg, s)), "__dataclass_fields__"))
-                   for s in ("params", "controller", "baseline", "reference", "sim", "log"))
+                   for s in ("params", "controller", "baseline", "reference", "sim", "log", "perturb"))
     assert len([k for k in keys if "." in k]) == n_fields
     assert all(r["allowed"] for r in rows)
     units = {r["key"]: r["description"] for r in rows}

@@ -51,11 +51,19 @@ def test_fast_state_bound_like_plain():
     assert (a.n_steps, a.reason, a.t_diverged) == (b.n_steps, b.reason, b.t_diverged)
 
 
-def test_layout_matches_kernel_columns():
-    cols = layout(5)
-    assert cols[("/control", "tau")].start == 17  # the kernel's r[17]
-    assert cols[("/adaptation", "alpha_hat")] == slice(21, 26)
-    assert max(s.stop for s in cols.values()) == 28 + 5
+@pytest.mark.parametrize("na", [4, 5])
+def test_layout_matches_kernel_columns(na):
+    from umsnn_mj.control import fast as fk
+
+    cols = layout(na)
+    assert cols[("/state", "q")].start == fk.C_Q and cols[("/reference", "q_d")].start == fk.C_REF
+    assert cols[("/errors", "q_tilde")].start == fk.C_ERR
+    assert cols[("/control", "tau")].start == fk.C_TAU == 17  # the kernel's r[17]
+    assert cols[("/control", "tau_applied")].start == fk.C_TAU_APPLIED
+    assert cols[("/adaptation", "alpha_hat")] == slice(fk.C_ALPHA, fk.C_ALPHA + na)
+    assert cols[("/disturbance", "matched")].start == fk.C_ALPHA + 5 + na  # run_chunk's C_DIST
+    assert cols[("/disturbance", "push")] == slice(fk.C_ALPHA + 7 + na, fk.C_ALPHA + 9 + na)
+    assert max(s.stop for s in cols.values()) == fk.C_ALPHA + 9 + na
     cfg = get_preset("manipulator")
     assert pack_gains(cfg.controller, dt=1e-3, plant="manipulator", tau_max=1.0, disturbance=True,
                       state_max=1.0).shape == (N_GAINS,)

@@ -72,7 +72,7 @@ def _replay(cfg, model, r) -> float:
     act = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator)
     data.qpos[qadr], data.qvel[vadr] = cfg.q0, cfg.qd0
     mujoco.mj_forward(model, data)
-    tau = np.ascontiguousarray(r.topics["/control"]["tau"])
+    tau = np.ascontiguousarray(r.topics["/control"]["tau_applied"])
     dc = np.ascontiguousarray(r.topics["/disturbance"]["matched"])
     dn = np.ascontiguousarray(r.topics["/disturbance"]["mismatched"])
     kernel = _replay_kernel()

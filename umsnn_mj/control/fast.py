@@ -119,33 +119,35 @@ def check_state(qpos, qvel, qadr, vadr, state_max):
     return OK
 
 
+# Record columns (runner.layout; tests/test_fast.py checks them): t, /state q, qdot, /reference
+# (6), /errors (6), /control tau, tau_c, tau_n, xi, tau_applied, /adaptation alpha_hat (na),
+# w_hat_norm, eta, kappa, /nn chi, chi_hat, /disturbance matched, mismatched, push (2).
+C_Q, C_REF, C_ERR, C_TAU, C_TAU_APPLIED, C_ALPHA = 1, 5, 11, 17, 21, 22
+
+
 def work_size(n_alpha: int, n_nodes: int) -> int:
     """Length of the scratch array control_step works in (no allocation per step)."""
-    return 14 + n_alpha + n_nodes
+    return 22 + n_alpha + n_nodes
 
 
 @numba.njit(cache=True, nogil=True)
-def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres, st, p, r, w):
+def control_step(t, y, ytrue, ref, g, centres, st, p, r, w):
     """One control step of Theorem 1/2 (see adaptive.AdaptiveNNController.step).
 
-    ``ref`` is this step's reference row (q_d, qdot_d, qddot_d), ``r`` its record row,
-    ``w`` scratch (:func:`work_size`). Returns a state code (the state left by the
-    previous physics steps) without recording, else records the step into ``r`` and
-    returns OK or a torque code."""
-    if k > 0:
-        code = check_state(qpos, qvel, qadr, vadr, g[G_STATE_MAX])
-        if code != OK:
-            return code
+    ``y`` = [q, qdot] as measured (what the law sees), ``ytrue`` the plant's (recorded in
+    /state); ``ref`` this step's reference row (q_d, qdot_d, qddot_d), ``r`` its record
+    row, ``w`` scratch (:func:`work_size`). Records the step into ``r`` (all but
+    tau_applied, which the actuation writes) and returns OK or a torque code."""
     plant = int(g[G_PLANT])
     na = 5 if plant == 0 else 4
     nk = centres.shape[0]
     q, qd, qt, qdt = w[0:2], w[2:4], w[4:6], w[6:8]
     rho, rhod, delta = w[8:10], w[10:12], w[12:14]
-    Y = w[14:14 + na]
-    phi = w[14 + na:14 + na + nk]
+    Y = w[22:22 + na]
+    phi = w[22 + na:22 + na + nk]
     for i in range(2):
-        q[i] = qpos[qadr[i]]
-        qd[i] = qvel[vadr[i]]
+        q[i] = y[i]
+        qd[i] = y[2 + i]
     for i in range(2):  # eqs 17, 19, 20
         lam = g[G_LC] if i == 0 else g[G_LN]
         qt[i] = q[i] - ref[i]
@@ -227,7 +229,7 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
                 W[j] *= sc
     st[0] = eta + dt * d_eta
     st[1] = kappa + dt * d_kappa
-    # disturbance (the runner's part): tau_d on the left of eq 50/52 -> qfrc_applied = -tau_d
+    # the disturbance tau_d(t) (the runner applies -tau_d through qfrc_applied)
     td0 = 0.0
     td1 = 0.0
     if g[G_DIST] > 0.5:
@@ -236,7 +238,7 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
         td1 = p[-2] * s
     # record (layout of runner.layout)
     r[0] = t
-    r[1], r[2], r[3], r[4] = q[0], q[1], qd[0], qd[1]
+    r[1], r[2], r[3], r[4] = ytrue[0], ytrue[1], ytrue[2], ytrue[3]
     for i in range(6):
         r[5 + i] = ref[i]
     r[11], r[12], r[13], r[14], r[15], r[16] = qt[0], qt[1], qdt[0], qdt[1], delta[0], delta[1]
@@ -245,22 +247,77 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     for j in range(nk):
         ww += W[j] * W[j]
     for i in range(na):
-        r[21 + i] = ah[i]
-    r[21 + na] = np.sqrt(ww)
-    r[22 + na] = st[0]
-    r[23 + na] = st[1]
-    r[24 + na] = _chi(plant, q, qd, rho, rhod, p)
-    r[25 + na] = chi_hat
-    r[26 + na] = td0
-    r[27 + na] = td1
+        r[C_ALPHA + i] = ah[i]
+    r[C_ALPHA + na] = np.sqrt(ww)
+    r[C_ALPHA + 1 + na] = st[0]
+    r[C_ALPHA + 2 + na] = st[1]
+    r[C_ALPHA + 3 + na] = _chi(plant, q, qd, rho, rhod, p)
+    r[C_ALPHA + 4 + na] = chi_hat
+    r[C_ALPHA + 5 + na] = td0
+    r[C_ALPHA + 6 + na] = td1
     if not np.isfinite(tau):
         return NONFINITE_TAU
     if abs(tau) > g[G_TAU_MAX]:
         return TAU_BOUND
-    ctrl[act] = tau
-    qfrc[vadr[0]] = -td0
-    qfrc[vadr[1]] = -td1
     return OK
+
+
+# perturbation gains (sim.perturb.Perturbations.gains) and record rows (rows())
+PG_MDELAY, PG_TDELAY, PG_ALAG, PG_TLIMIT, PG_LO, PG_HI, PG_NQ, PG_NQD, PG_NTAU, PG_PUSH = range(10)
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip(x, lo, hi):
+    if x < lo:
+        x = lo
+    if x > hi:
+        x = hi
+    return x
+
+
+@numba.njit(cache=True, nogil=True)
+def measure(k, qpos, qvel, qadr, vadr, prow, pg, mbuf, ytrue, y):
+    """The plant's [q, qdot] into ``ytrue``; what the law sees into ``y``
+    (sim.perturb.Perturbations.measure)."""
+    for i in range(2):
+        ytrue[i] = qpos[qadr[i]]
+        ytrue[2 + i] = qvel[vadr[i]]
+        y[i] = ytrue[i]
+        y[2 + i] = ytrue[2 + i]
+    if pg[PG_NQ] > 0.5:
+        for i in range(2):
+            y[i] = y[i] + prow[i]
+    if pg[PG_NQD] > 0.5:
+        for i in range(2):
+            y[2 + i] = y[2 + i] + prow[2 + i]
+    d = int(pg[PG_MDELAY])
+    if d > 0:
+        size = d + 1
+        slot = k % size
+        for i in range(4):
+            mbuf[slot, i] = y[i]
+        src = (k - d) % size if k >= d else 0
+        for i in range(4):
+            y[i] = mbuf[src, i]
+
+
+@numba.njit(cache=True, nogil=True)
+def actuate(k, u, prow, pg, tbuf, lag):
+    """The applied torque for the law's command u (sim.perturb.Perturbations.actuate)."""
+    c = u
+    d = int(pg[PG_TDELAY])
+    if d > 0:
+        size = d + 1
+        tbuf[k % size] = u
+        c = tbuf[(k - d) % size] if k >= d else 0.0
+    if pg[PG_ALAG] < 1.0:
+        c = lag[0] + pg[PG_ALAG] * (c - lag[0])
+        lag[0] = c
+    if pg[PG_TLIMIT] > 0.0:
+        c = _clip(c, -pg[PG_TLIMIT], pg[PG_TLIMIT])
+    if pg[PG_NTAU] > 0.5:
+        c = c + prow[4]
+    return _clip(c, pg[PG_LO], pg[PG_HI])
 
 
 BAD_QACC = 5  # status code: MuJoCo's bad-qacc warning (it has reset the data)
@@ -292,20 +349,40 @@ MJ_STEP = _mj_step_cfunc()
 
 @numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
-              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w):
+              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w, pert, pg, mbuf, tbuf, lag):
     """Control steps k0 .. k1-1 with their physics, all compiled, without the GIL (a log
-    writer thread runs meanwhile). ``ref`` and ``rec`` hold this chunk's rows (row j is
-    step k0 + j). Returns (k, code): code OK and k = k1 when the chunk ran through; else
+    writer thread runs meanwhile). ``ref``, ``rec`` and ``pert`` hold this chunk's rows
+    (row j is step k0 + j); ``pg``, ``mbuf``, ``tbuf``, ``lag`` the perturbation channels
+    (sim.perturb). Returns (k, code): code OK and k = k1 when the chunk ran through; else
     the step count done so far and why it stopped (a torque code after recording step
     k-1, a state or BAD_QACC code after its physics)."""
+    ytrue = w[14:18]
+    y = w[18:22]
+    C_DIST = C_ALPHA + 5 + (5 if int(g[G_PLANT]) == 0 else 4)
     for k in range(k0, k1):
         j = k - k0
-        code = control_step(k, k * dt_c, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref[j], g, centres,
-                            st, p, rec[j], w)
-        if code == NONFINITE_STATE or code == STATE_BOUND:
-            return k, code
+        if k > 0:  # the state left by the previous step's physics
+            code = check_state(qpos, qvel, qadr, vadr, g[G_STATE_MAX])
+            if code != OK:
+                return k, code
+        measure(k, qpos, qvel, qadr, vadr, pert[j], pg, mbuf, ytrue, y)
+        r = rec[j]
+        code = control_step(k * dt_c, y, ytrue, ref[j], g, centres, st, p, r, w)
         if code != OK:
+            r[C_TAU_APPLIED] = np.nan  # nothing applied: the run stops here
+            r[C_DIST + 2], r[C_DIST + 3] = pert[j, 5], pert[j, 6]
             return k + 1, code
+        tau = actuate(k, r[C_TAU], pert[j], pg, tbuf, lag)
+        r[C_TAU_APPLIED] = tau
+        r[C_DIST + 2], r[C_DIST + 3] = pert[j, 5], pert[j, 6]
+        ctrl[act] = tau
+        # tau_d on the left of eq 50/52 -> qfrc_applied = -tau_d; pushes act beside it
+        if pg[PG_PUSH] > 0.5:
+            qfrc[vadr[0]] = -r[C_DIST] + pert[j, 5]
+            qfrc[vadr[1]] = -r[C_DIST + 1] + pert[j, 6]
+        else:
+            qfrc[vadr[0]] = -r[C_DIST]
+            qfrc[vadr[1]] = -r[C_DIST + 1]
         for _ in range(n_sub):
             mj_step(m_ptr, d_ptr)
         if warnings[bad_qacc] > 0:

@@ -60,6 +60,51 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class PerturbConfig:
+    """Perturbation channels between the plant and the law (robustness studies), all off.
+
+    Measurements: the law sees q + N(0, q_noise) and qdot + N(0, qd_noise), meas_delay
+    control steps late. Torque: the law's command, tau_delay steps late, through a
+    first-order lag (tau_lag), clipped to +-tau_limit, plus N(0, tau_noise), is applied.
+    Pushes: Gaussian torque pulses on the joints at seeded random times. Equations in
+    :mod:`umsnn_mj.sim.perturb`; noise and pushes draw from streams seeded by ``seed``.
+    """
+
+    q_noise: tuple[float, float] = (0.0, 0.0)  # rad (cart: rad, m), sigma of the noise on measured q
+    qd_noise: tuple[float, float] = (0.0, 0.0)  # rad/s (cart: rad/s, m/s), sigma on measured qdot
+    meas_delay: int = 0  # control steps by which the law sees the measurements late
+    tau_delay: int = 0  # control steps by which the torque reaches the actuator late
+    tau_lag: float = 0.0  # s, first-order actuator lag time constant (0: none)
+    tau_limit: float = 0.0  # N m, > 0: the applied torque is clipped to +-tau_limit
+    tau_noise: float = 0.0  # N m, sigma of the noise added to the applied torque
+    push: tuple[float, float] = (0.0, 0.0)  # N m (cart: N m, N), peak of the pulses on [q_c, q_n]
+    push_interval: float = 5.0  # s, mean time between two pulses on a joint
+    push_width: float = 0.05  # s, sigma of a pulse's Gaussian shape
+
+    def __post_init__(self) -> None:
+        for name in ("q_noise", "qd_noise", "push"):
+            v = getattr(self, name)
+            if len(v) != 2 or not all(math.isfinite(x) and x >= 0 for x in v):
+                raise ConfigError(f"perturb.{name} = {v!r}: two finite numbers >= 0")
+        for name in ("meas_delay", "tau_delay"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 100_000:
+                raise ConfigError(f"perturb.{name} = {v!r}: an integer number of control steps >= 0")
+        for name in ("tau_lag", "tau_limit", "tau_noise"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"perturb.{name} = {v!r}: a finite number >= 0 (0: off)")
+        for name in ("push_interval", "push_width"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"perturb.{name} = {v!r}: a finite number > 0")
+
+    @property
+    def any(self) -> bool:
+        return self != PerturbConfig()
+
+
+@dataclass(frozen=True)
 class LogConfig:
     """What the MCAP log keeps. Metrics always come from every control step."""
 
@@ -98,6 +143,7 @@ class RunConfig:
     reference: Any = field(default_factory=ManipulatorReferenceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    perturb: PerturbConfig = field(default_factory=PerturbConfig)
     q0: tuple[float, float] = (0.09, -0.09)  # rad (cart: rad, m), initial [q_c, q_n]
     qd0: tuple[float, float] = (0.0, 0.0)  # rad/s (cart: rad/s, m/s), initial velocities
     mjcf: str = ""  # path of a user MJCF for the plant ("" = the shipped model); params still apply
@@ -161,6 +207,7 @@ def from_dict(d: dict) -> RunConfig:
     kw["sim"] = _build(SimConfig, d.get("sim", {}), "sim")
     kw["baseline"] = _build(BaselineConfig, d.get("baseline", {}), "baseline")
     kw["log"] = _build(LogConfig, d.get("log", {}), "log")
+    kw["perturb"] = _build(PerturbConfig, d.get("perturb", {}), "perturb")
     for k in ("q0", "qd0"):
         if k in kw:
             kw[k] = tuple(kw[k])
@@ -250,7 +297,7 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
     top_hints = _hints(RunConfig)
     sections = {"params": type(cfg.params), "controller": ControllerConfig,
                 "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig,
-                "log": LogConfig}
+                "log": LogConfig, "perturb": PerturbConfig}
     for key, raw in items:
         parts = key.split(".")
         if parts[0] in sections and len(parts) == 2:
@@ -265,7 +312,7 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
         elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law", "mjcf"):
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
-            allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, log.*, "
+            allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, log.*, perturb.*, "
                        "model_error_pct.*, law, seed, q0, qd0, mjcf")
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)

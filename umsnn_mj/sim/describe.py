@@ -84,7 +84,7 @@ def describe(cfg: RunConfig) -> list[dict]:
     description (the field's comment, its unit first)."""
     rows = []
     sections = {"params": cfg.params, "controller": cfg.controller, "baseline": cfg.baseline,
-                "reference": cfg.reference, "sim": cfg.sim, "log": cfg.log}
+                "reference": cfg.reference, "sim": cfg.sim, "log": cfg.log, "perturb": cfg.perturb}
     top = _hints(RunConfig)
     comments = field_comments(RunConfig)
     for f in dataclasses.fields(RunConfig):

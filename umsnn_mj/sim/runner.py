@@ -32,6 +32,7 @@ from umsnn_mj.log.schema import TOPICS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
 from umsnn_mj.sim.metrics import OnlineMetrics, cart_cycle
+from umsnn_mj.sim.perturb import P_WIDTH, Perturbations, ctrl_clamp
 from umsnn_mj.sim.reference import reference_stream
 
 CHUNK_STEPS = 10_000  # control steps per chunk, at most
@@ -239,6 +240,8 @@ class Simulation:
         self.k = 0  # control steps done
         self.reason, self.t_diverged = "", None
         self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self.perturb = Perturbations(cfg, self.dt_c, clamp=ctrl_clamp(self.model, self.act))
+        self.pbuf = np.zeros((len(self.buf), P_WIDTH))  # the chunk's noise and pushes
         self.loop_seconds = 0.0
         self.first_step_wall: float | None = None  # time.time() when the first chunk began
         self._recorder: Recorder | None = None
@@ -275,7 +278,8 @@ class Simulation:
                 k1 = min(self.n, k0 + self.chunk)
                 ref = self.ref.next(k1 - k0)
                 rows = self.buf[:k1 - k0]
-                k_done, self.reason, self.t_diverged = self._kernel(k0, k1, ref, rows)
+                pert = self.perturb.rows(k0, k1 - k0, self.pbuf)
+                k_done, self.reason, self.t_diverged = self._kernel(k0, k1, ref, rows, pert)
                 chunk = Chunk(k0, rows[:k_done - k0], self.cols, self.dt_c)
                 self._account(chunk)
                 self.k = k_done
@@ -291,8 +295,11 @@ class Simulation:
 
     def _account(self, chunk: Chunk) -> None:
         c = chunk.col
-        self.metrics.update(chunk.k0, chunk.t, c("/state", "q"), c("/errors", "q_tilde"),
-                            c("/control", "tau"), c("/nn", "chi"), c("/nn", "chi_hat"))
+        q = c("/state", "q")
+        # the plant's true error (the law's own q_tilde differs when its measurements are perturbed)
+        error = q - c("/reference", "q_d") if self.perturb.p.any else c("/errors", "q_tilde")
+        self.metrics.update(chunk.k0, chunk.t, q, error, c("/control", "tau"), c("/nn", "chi"),
+                            c("/nn", "chi_hat"))
 
     def result(self, *, stopped_by: str | None = None, error: str = "") -> Rollout:
         """The Rollout of the steps done so far."""
@@ -325,15 +332,17 @@ class Simulation:
         self._ptrue = fk.pack_plant(cfg.plant, cfg.true_params())
         self._work = np.zeros(fk.work_size(self.ctrl.n_alpha, cfg.controller.n_nodes))
         self._qadr64, self._vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
+        self._pgains = self.perturb.gains()
 
-    def _fast_chunk(self, k0, k1, ref, rows):
+    def _fast_chunk(self, k0, k1, ref, rows, pert):
         """Returns (steps done, reason or "", t_diverged)."""
-        fk, sim, data, dt_c = self._fk, self.sim, self.data, self.dt_c
+        fk, sim, data, dt_c, pt = self._fk, self.sim, self.data, self.dt_c, self.perturb
         k_new, code = fk.run_chunk(k0, k1, dt_c, sim.control_every, fk.MJ_STEP, self.model._address,
                                    data._address, data.warning.number, self.bad_qacc, data.qpos,
                                    data.qvel, self._qadr64, self._vadr64, data.ctrl, self.act,
                                    data.qfrc_applied, ref, self._gains, self.ctrl.centres, self._fstate,
-                                   self._ptrue, rows, self._work)
+                                   self._ptrue, rows, self._work, pert, self._pgains, pt.mbuf, pt.tbuf,
+                                   pt.lag)
         if code == fk.OK:
             if k_new == self.n:
                 return self._final_state(k_new)
@@ -353,9 +362,10 @@ class Simulation:
         return n, "", None
 
     # --- the readable kernel -----------------------------------------------------------------
-    def _plain_chunk(self, k0, k1, ref, rows):
+    def _plain_chunk(self, k0, k1, ref, rows, pert):
         """The readable loop: the controller object, one Python step at a time."""
-        cfg, sim, data, dt_c = self.cfg, self.sim, self.data, self.dt_c
+        cfg, sim, data, dt_c, pt = self.cfg, self.sim, self.data, self.dt_c, self.perturb
+        pushes = pt.pushes
         true = cfg.true_params()
         chi_fn, dist_fn = self.plant.module.chi, self.plant.module.disturbance
         views = topic_views(rows, self.cols)
@@ -365,14 +375,15 @@ class Simulation:
         for k in range(k0, k1):
             j = k - k0
             t = k * dt_c
-            q = data.qpos[qadr].copy()
-            qd = data.qvel[vadr].copy()
+            q_true = data.qpos[qadr].copy()
+            qd_true = data.qvel[vadr].copy()
+            q, qd = pt.measure(k, q_true, qd_true, pert[j])  # what the law sees
             q_d, qdot_d, qddot_d = ref[j, 0:2], ref[j, 2:4], ref[j, 4:6]
             out = ctrl.step(t, q, qd, q_d, qdot_d, qddot_d)
             tau_d = dist_fn(t, true) if sim.disturbance else np.zeros(2)
             st = ctrl.state
             S["t"][j] = t  # every topic's t is this one column
-            S["q"][j], S["qdot"][j] = q, qd
+            S["q"][j], S["qdot"][j] = q_true, qd_true
             R["q_d"][j], R["qdot_d"][j], R["qddot_d"][j] = q_d, qdot_d, qddot_d
             E["q_tilde"][j], E["qdot_tilde"][j], E["delta"][j] = out.q_tilde, out.qdot_tilde, out.delta
             C["tau"][j], C["tau_c"][j], C["tau_n"][j], C["xi"][j] = out.tau, out.tau_c, out.tau_n, out.xi
@@ -381,10 +392,14 @@ class Simulation:
             NN["chi"][j] = chi_fn(q, qd, out.rho, out.rho_dot, true)[0]
             NN["chi_hat"][j] = out.chi_hat
             DI["matched"][j], DI["mismatched"][j] = tau_d
+            DI["push"][j] = pert[j, 5:7]
             if not np.isfinite(out.tau) or abs(out.tau) > sim.tau_max:
+                C["tau_applied"][j] = np.nan  # nothing applied: the run stops here
                 return k + 1, _torque_reason(out.tau, sim, t), t
-            data.ctrl[self.act] = out.tau
-            data.qfrc_applied[vadr] = -tau_d
+            tau = pt.actuate(k, out.tau, pert[j])
+            C["tau_applied"][j] = tau
+            data.ctrl[self.act] = tau
+            data.qfrc_applied[vadr] = -tau_d + pert[j, 5:7] if pushes else -tau_d
             for _ in range(sim.control_every):
                 mujoco.mj_step(self.model, data)
             if _state_bad(data, qadr, vadr, sim, self.bad_qacc):

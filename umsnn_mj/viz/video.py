@@ -630,11 +630,13 @@ def synthetic_log(plant: str = "manipulator", *, duration: float = 2.0, dt: floa
         "/reference": {"t": t, "q_d": q_d, "qdot_d": qdot_d, "qddot_d": qddot_d},
         "/errors": {"t": t, "q_tilde": q_tilde, "qdot_tilde": qdot - qdot_d,
                     "delta": (qdot - qdot_d) + 5 * q_tilde},
-        "/control": {"t": t, "tau": tau, "tau_c": 0.8 * tau, "tau_n": 0.2 * tau, "xi": z},
+        "/control": {"t": t, "tau": tau, "tau_c": 0.8 * tau, "tau_n": 0.2 * tau, "xi": z,
+                     "tau_applied": tau},
         "/adaptation": {"t": t, "alpha_hat": np.zeros((len(t), n_alpha)), "w_hat_norm": z,
                         "eta": z, "kappa": z},
         "/nn": {"t": t, "chi": chi, "chi_hat": chi_hat},
-        "/disturbance": {"t": t, "matched": 0.2 * np.sin(t), "mismatched": 0.2 * np.sin(t)},
+        "/disturbance": {"t": t, "matched": 0.2 * np.sin(t), "mismatched": 0.2 * np.sin(t),
+                         "push": np.zeros((len(t), 2))},
     }
     return RunLog(path=f"<synthetic {plant}>", topics=topics,
                   config={"plant": plant, "preset": preset, "duration": duration})
