@@ -146,7 +146,8 @@ def test_n_states_below_100_rejected():
 
 
 def test_tolerance_exceeded_raises_one_line(monkeypatch, capsys):
-    monkeypatch.setattr(cc, "TOL_TERMS", 0.0)  # round-off alone now exceeds it
+    # the tolerance is read in the module of its check: round-off alone now exceeds it
+    monkeypatch.setattr(cc.states, "TOL_TERMS", 0.0)
     monkeypatch.setattr(cc, "check_trajectories", lambda *a, **k: {
         "plant": "manipulator", "check": "trajectories", "rows": [], "details": {}})
     with pytest.raises(ToleranceError) as exc:

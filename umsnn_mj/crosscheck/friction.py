@@ -1,0 +1,329 @@
+"""The cart's friction: Coulomb stick-slip travel and creep under prescribed pendulum motions.
+
+The vibro-driven cart moves only through friction: the pendulum's reaction
+(``drive_force``) either stays below the floor's limit mu N, and an exact
+Coulomb contact does not move, or breaks it and the cart slides. Here the
+pendulum follows a prescribed motion (a stiff computed-torque law,
+:func:`simulate_prescribed_cart`) and MuJoCo's cart is compared with the
+package's one stick-slip integrator (:func:`analytic_stick_slip_cart`, the one
+that also builds x_d):
+
+* below the limit (``cart_motions()["sub-threshold"]``): the creep, i.e. the drift
+  of x's cycle mean, and the elastic excursion of the soft friction;
+* above it (``"supra-threshold"``, a slow stroke and a fast return): the net travel;
+* one cycle of the default theta_d (:class:`ReferenceMotion`): its travel, which
+  is what x_d predicts for the closed loop.
+
+Each for several cone / noslip settings of the contact model and for the
+constant-Coulomb variant (``frictionloss``); only the shipped contact setting
+and the variant (:data:`CART_CHECKED`) carry tolerances, the rest are reported
+for comparison. The tolerances are set by the soft friction's give (solref
+0.02 s), measured and explained in each ``REASON_*``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from umsnn_mj.crosscheck.common import row
+from umsnn_mj.errors import ConfigError
+from umsnn_mj.plants import get_plant, stick_slip, vibro_cart
+from umsnn_mj.plants.vibro_cart import VibroCartParams
+from umsnn_mj.sim.reference import CartReferenceConfig, theta_reference
+
+# The vibro-cart friction study (sub-threshold creep, supra-threshold travel).
+TOL_DRIFT = 1e-8  # m
+REASON_DRIFT = (
+    "an exact Coulomb contact below its limit does not move; 1e-8 m over the run is 1e-6 of "
+    "the supra-threshold travel (measured 5e-10 m contact, 3.4e-9 m frictionloss)"
+)
+TOL_TRAVEL_REL = 0.01
+REASON_TRAVEL = (
+    "net travel vs analytic stick-slip (same normal-force reading): 1 % (+1e-5 m); the soft "
+    "contact's tangential give (~2.5e-6 m per stroke) over 14 slips is ~0.2 % (measured)"
+)
+REASON_EXCURSION = (
+    "elastic, periodic give of the soft friction (solref 0.02 s) at the drive frequency, "
+    "not creep: measured 2.5e-6 m contact, 1.7e-5 m frictionloss; ~4x / 3x margin"
+)
+TOL_CYCLE_REL = 0.03
+REASON_CYCLE = (
+    "one cycle of the default theta_d vs stick-slip (same normal-force reading): the soft friction "
+    "(solref 0.02 s) turns round ~11 ms (at 8 mm/s) before x_dot reaches 0 at the cycle's reversal, "
+    "so the cart slides back less: measured +1.69 % contact, +1.73 % frictionloss, in proportion to the "
+    "contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the issue's bar"
+)
+# Settings whose figures are checked, with their excursion tolerance (m).
+CART_CHECKED = {"contact elliptic+noslip20 (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}
+
+
+@dataclasses.dataclass(frozen=True)
+class PendulumMotion:
+    """theta(t) = theta_c + s(t) (Q / w^2) [sin(w t) + (beta / 4) cos(2 w t)] - s(t) Q beta/(4w^2).
+
+    Its acceleration (after the ramp s) is -Q [sin(w t) + beta cos(2 w t)]: with
+    beta > 0 the positive peaks of the drive force m l theta_ddot (1 + beta) are
+    larger than the negative ones (1 - beta): a slow stroke and a fast return.
+    ``s`` is a C2 quintic ramp from 0 to 1 over ``ramp`` seconds, so the motion
+    starts at rest at theta_c.
+    """
+
+    Q: float  # rad/s^2, acceleration amplitude
+    w: float = 2.0 * np.pi  # rad/s
+    beta: float = 0.0  # 1, asymmetry
+    theta_c: float = 0.0  # rad, centre (upright)
+    ramp: float = 1.0  # s
+
+    def sample(self, t):
+        """(theta, theta_dot, theta_ddot) on an array of times (the same formulas as ``__call__``)."""
+        t = np.asarray(t, dtype=float)
+        w, Q, b = self.w, self.Q, self.beta
+        u = w * t
+        A = Q / w**2
+        h = A * (np.sin(u) + 0.25 * b * (np.cos(2 * u) - 1.0))
+        hd = A * w * (np.cos(u) - 0.5 * b * np.sin(2 * u))
+        hdd = -Q * (np.sin(u) + b * np.cos(2 * u))
+        r = np.clip(t / self.ramp, 0.0, 1.0)
+        s = r**3 * (10 - 15 * r + 6 * r**2)
+        sd = 30 * r**2 * (1 - r) ** 2 / self.ramp
+        sdd = 60 * r * (1 - r) * (1 - 2 * r) / self.ramp**2
+        return (self.theta_c + s * h, sd * h + s * hd, sdd * h + 2 * sd * hd + s * hdd)
+
+    def __call__(self, t: float):
+        """(theta, theta_dot, theta_ddot) at t."""
+        w, Q, b = self.w, self.Q, self.beta
+        u = w * t
+        A = Q / w**2
+        h = A * (math.sin(u) + 0.25 * b * (math.cos(2 * u) - 1.0))
+        hd = A * w * (math.cos(u) - 0.5 * b * math.sin(2 * u))
+        hdd = -Q * (math.sin(u) + b * math.cos(2 * u))
+        if t >= self.ramp:
+            s, sd, sdd = 1.0, 0.0, 0.0
+        elif t <= 0.0:
+            s, sd, sdd = 0.0, 0.0, 0.0
+        else:
+            r = t / self.ramp
+            s = r**3 * (10 - 15 * r + 6 * r**2)
+            sd = 30 * r**2 * (1 - r) ** 2 / self.ramp
+            sdd = 60 * r * (1 - r) * (1 - 2 * r) / self.ramp**2
+        return (self.theta_c + s * h, sd * h + s * hd, sdd * h + 2 * sd * hd + s * hdd)
+
+
+def cart_motions(p: VibroCartParams | None = None) -> dict[str, PendulumMotion]:
+    """The two prescribed motions, drive force peaks at nominally 0.8x and 2x mu (M + m) g.
+
+    The ramp and the theta_dot^2 term raise the peaks to 0.89x and 2.13x (reported
+    by :func:`check_cart_friction`); the supra-threshold motion's negative peaks stay
+    at 0.67x, so the cart slides one way only.
+    """
+    p = p or VibroCartParams()
+    ml = p.m * p.l
+    limit = p.coulomb_force
+    return {
+        "sub-threshold": PendulumMotion(Q=0.8 * limit / ml, beta=0.0),
+        "supra-threshold": PendulumMotion(Q=2.0 * limit / (ml * 1.5), beta=0.5),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceMotion:
+    """The cart's theta_d (:func:`umsnn_mj.sim.reference.theta_reference`) as a prescribed motion."""
+
+    config: CartReferenceConfig = CartReferenceConfig()
+    theta0: float = float(np.pi / 3)
+
+    def sample(self, t):
+        return theta_reference(np.asarray(t, dtype=float), self.theta0, self.config)
+
+    def __call__(self, t: float):
+        th, thd, thdd = self.sample(np.array([float(t)]))
+        return float(th[0]), float(thd[0]), float(thdd[0])
+
+
+SS_STEP = 2e-5  # s, grid of the stick-slip reference (the cart runner's step); error O(h^2)
+
+
+def analytic_stick_slip_cart(motion, p: VibroCartParams, duration: float, *,
+                             normal: str = "contact", step: float = SS_STEP) -> dict:
+    """The cart row of eq (52) with dry friction, theta(t) prescribed: the package's one
+    stick-slip integrator (:mod:`umsnn_mj.plants.stick_slip`, the one that builds x_d).
+
+    (M + m) xdd = P(t) - f, P = drive_force(theta, thd, thdd); the cart sticks while
+    xdot = 0 and |P| <= mu N, else slides with f = mu N sgn(xdot). N is
+    ``normal_force(...)`` (``normal="contact"``) or (M + m) g (``"constant"``).
+    ``motion.sample(t)`` gives theta and its derivatives on the grid of ``step``.
+    Returns x(T), its max |x|, the number of slips, and the grid and x on it.
+    """
+    if normal not in ("contact", "constant"):
+        raise ConfigError(f"normal = {normal!r}: allowed contact, constant")
+    n = int(round(duration / step))
+    t = np.arange(n + 1) * (duration / n)
+    th, thd, thdd = motion.sample(t)
+    x, _, _, slips = stick_slip.integrate(t, th, thd, thdd, p,
+                                          normal="dynamic" if normal == "contact" else "static")
+    return {"x_end": float(x[-1]), "x_max": float(np.abs(x).max()), "slips": slips, "t": t, "x": x}
+
+
+# Friction settings for the MuJoCo cart: (label, friction_model, cone, noslip_iterations)
+CART_SETTINGS = (
+    ("contact elliptic+noslip20 (default)", "contact", None, None),
+    ("contact elliptic, noslip 0", "contact", "elliptic", 0),
+    ("contact pyramidal, noslip 0", "contact", "pyramidal", 0),
+    ("contact pyramidal+noslip20", "contact", "pyramidal", 20),
+    ("coulomb variant (frictionloss)", "coulomb", None, None),
+)
+KP, KD = 1e4, 2e2  # 1/s^2, 1/s: computed-torque gains (critically damped, 100 rad/s)
+
+
+def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, cone=None,
+                             noslip_iterations=None, timestep=None, settle: float = 0.3) -> dict:
+    """MuJoCo cart whose pendulum follows ``motion`` (``motion.sample(t)`` on the step grid) by a
+    stiff computed-torque law.
+
+    tau = m l^2 (thdd_r + Kp e + Kd e_dot) - m l cos(th) xdd - m g l sin(th) + k th + c thd,
+    the pendulum row of eq (52) with the cart acceleration of the previous step.
+    The cart first settles on the floor for ``settle`` s with the pendulum held
+    at theta_r(0); x is then measured from where it is.
+    """
+    import mujoco
+
+    pl = get_plant("vibro-cart")
+    model = pl.load_model(p, timestep=timestep, cone=cone, noslip_iterations=noslip_iterations)
+    data = mujoco.MjData(model)
+    (qth, qx), (vth, vx) = pl.addresses(model)
+    dt = model.opt.timestep
+    th0 = motion(0.0)[0]
+    data.qpos[qth] = th0
+    mujoco.mj_forward(model, data)
+    ml, ml2, mgl = p.m * p.l, p.m * p.l**2, p.m * p.g * p.l
+
+    def torque(ref, xdd):
+        th, thd = data.qpos[qth], data.qvel[vth]
+        v = ref[2] + KP * (ref[0] - th) + KD * (ref[1] - thd)
+        return ml2 * v - ml * math.cos(th) * xdd - mgl * math.sin(th) + p.k * th + p.c * thd
+
+    hold = (th0, 0.0, 0.0)
+    for _ in range(int(round(settle / dt))):
+        data.ctrl[0] = torque(hold, data.qacc[vx])
+        mujoco.mj_step(model, data)
+    x0 = float(data.qpos[qx])
+    n = int(round(duration / dt))
+    xs = np.empty(n + 1)
+    xs[0] = 0.0
+    track = 0.0
+    th_r, thd_r, thdd_r = (a.tolist() for a in motion.sample(np.arange(n + 1) * dt))
+    for k in range(n):
+        data.ctrl[0] = torque((th_r[k], thd_r[k], thdd_r[k]), data.qacc[vx])
+        mujoco.mj_step(model, data)
+        xs[k + 1] = data.qpos[qx] - x0
+        track = max(track, abs(th_r[k + 1] - data.qpos[qth]))
+    return {"x_end": float(xs[-1]), "x_max": float(np.abs(xs).max()), "track_err": track,
+            "timestep": dt, "t": np.arange(n + 1) * dt, "x": xs}
+
+
+def _drift(t, x, period, ramp):
+    """Change of the cycle-mean of x from the first full cycle after the ramp to the last one.
+
+    Separates creep (a cumulative drift) from the soft contact's elastic, periodic
+    excursion at the drive frequency.
+    """
+    t_first = ramp
+    t_last = t[-1] - period
+    if t_last < t_first + period - 1e-9:
+        return float("nan")
+    first = x[(t >= t_first) & (t < t_first + period)].mean()
+    last = x[(t >= t_last) & (t <= t[-1])].mean()
+    return float(last - first)
+
+
+def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timestep=None) -> dict:
+    """Creep (sub-threshold motion) and net travel (supra-threshold) of each friction model.
+
+    Rows with a tolerance are the defaults (the contact model as shipped and the
+    Coulomb variant); the other cone/noslip settings are reported for comparison.
+    """
+    p = VibroCartParams()
+    motions = cart_motions(p)
+    rows = []
+    details = {"duration": duration, "limit_N": p.coulomb_force, "gains": [KP, KD], "motions": {},
+               "models": {}}
+    for mname, motion in motions.items():
+        ts = np.linspace(0.0, duration, 20001)
+        Pmax = float(np.abs(vibro_cart.drive_force(*motion.sample(ts), p)).max())
+        Nmin = float(vibro_cart.normal_force(*motion.sample(ts), p).min())
+        details["motions"][mname] = {"Q": motion.Q, "w": motion.w, "beta": motion.beta,
+                                     "ramp": motion.ramp, "max_drive_N": Pmax,
+                                     "max_drive_over_limit": Pmax / p.coulomb_force,
+                                     "min_normal_N": Nmin}
+    sub_ratio = details["motions"]["sub-threshold"]["max_drive_over_limit"]
+    sup_ratio = details["motions"]["supra-threshold"]["max_drive_over_limit"]
+    analytic = {}
+    for normal in ("contact", "constant"):
+        for mname, motion in motions.items():
+            r = analytic_stick_slip_cart(motion, p, duration, normal=normal)
+            analytic[(normal, mname)] = r
+            details["models"].setdefault(f"analytic stick-slip, N {normal}", {})[mname] = {
+                "x_end": r["x_end"], "x_max": r["x_max"], "slips": r["slips"]}
+    for label, fm, cone, noslip in settings:
+        pp = dataclasses.replace(p, friction_model=fm)
+        normal = "contact" if fm == "contact" else "constant"
+        res = {}
+        for mname, motion in motions.items():
+            r = simulate_prescribed_cart(motion, pp, duration, cone=cone,
+                                         noslip_iterations=noslip, timestep=timestep)
+            ref = analytic[(normal, mname)]
+            res[mname] = {"x_end": r["x_end"], "x_max": r["x_max"],
+                          "drift": _drift(r["t"], r["x"], 2 * np.pi / motion.w, motion.ramp),
+                          "track_err": r["track_err"], "timestep": r["timestep"],
+                          "analytic_x_end": ref["x_end"],
+                          "diff_vs_analytic": r["x_end"] - ref["x_end"]}
+        details["models"][label] = res
+        sub, sup = res["sub-threshold"], res["supra-threshold"]
+        checked = label in CART_CHECKED
+        info = "reported for comparison (not a default)"
+        rows.append(row("cart creep", label,
+                        f"drift of the cycle mean of x, drive <= {sub_ratio:.2f} limit",
+                        abs(sub["drift"]), TOL_DRIFT if checked else float("inf"), unit="m",
+                        reason=REASON_DRIFT if checked else info))
+        rows.append(row("cart excursion", label,
+                        f"max|x| over {duration:g} s, x({duration:g} s) = {sub['x_end']:+.2e} m",
+                        sub["x_max"], CART_CHECKED.get(label, float("inf")), unit="m",
+                        reason=REASON_EXCURSION if checked else info))
+        ref = analytic[(normal, "supra-threshold")]["x_end"]
+        tol = TOL_TRAVEL_REL * abs(ref) + 1e-5
+        rows.append(row("cart travel", label,
+                        f"x(T) {sup['x_end']:+.5f} m vs stick-slip N {normal} {ref:+.5f} m "
+                        f"(drive {sup_ratio:.2f} limit)",
+                        abs(sup["x_end"] - ref), tol if checked else float("inf"), unit="m",
+                        reason=REASON_TRAVEL if checked else info))
+    # one cycle of the default reference (its reversal is what the sinusoids above do not have)
+    cyc = ReferenceMotion()
+    period = cyc.config.period
+    for label, fm, cone, noslip in settings:
+        if label not in CART_CHECKED:
+            continue
+        normal = "contact" if fm == "contact" else "constant"
+        ref = analytic_stick_slip_cart(cyc, p, period, normal=normal)
+        r = simulate_prescribed_cart(cyc, dataclasses.replace(p, friction_model=fm), period,
+                                     cone=cone, noslip_iterations=noslip, timestep=timestep)
+        rel = r["x_end"] / ref["x_end"] - 1.0
+        details["models"][label]["default cycle"] = {
+            "x_end": r["x_end"], "analytic_x_end": ref["x_end"], "slips": ref["slips"],
+            "rel_diff_vs_analytic": rel, "track_err": r["track_err"]}
+        rows.append(row("cart travel", f"{label}, default theta_d",
+                        f"one {period:g} s cycle: x {r['x_end']:+.5f} m vs stick-slip N {normal} "
+                        f"{ref['x_end']:+.5f} m (relative)", abs(rel), TOL_CYCLE_REL,
+                        reason=REASON_CYCLE))
+    a_c = analytic[("contact", "supra-threshold")]["x_end"]
+    a_k = analytic[("constant", "supra-threshold")]["x_end"]
+    details["analytic_contact_minus_constant"] = a_c - a_k
+    for normal in ("contact", "constant"):
+        r = analytic[(normal, "sub-threshold")]
+        rows.append(row("cart creep", f"analytic stick-slip, N {normal}",
+                        "max|x| (drive below mu N: must stay 0)", r["x_max"], 1e-12, unit="m",
+                        reason="the stick-slip model sticks exactly below the limit"))
+    return {"plant": "vibro-cart", "check": "cart_friction", "rows": rows, "details": details}
+
