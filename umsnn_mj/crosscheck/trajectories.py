@@ -77,21 +77,18 @@ TRAJ_TORQUE = {"manipulator": "tau = 2 sin(1.3 t) N m", "vibro-cart": "tau = 0.0
 
 
 def _traj_params(plant: str, case: str):
-    friction = case == "friction"
-    disturbance = case in ("disturbance", "friction")
-    if plant == "manipulator":
-        p = ManipulatorParams()
-        if not friction:
-            p = dataclasses.replace(p, c1=0.0, c2=0.0)
-        coulomb = np.array([p.c1, p.c2])
-    else:
-        p = VibroCartParams(friction_model="coulomb")
-        if not friction:
-            p = dataclasses.replace(p, mu=0.0)
-        coulomb = np.array([0.0, p.coulomb_force])
-    if not disturbance:
+    """(params of the MuJoCo run, Coulomb forces c_i on [q_c, q_n], the same params without
+    Coulomb friction: what :func:`integrate_stick_slip` integrates between its events)."""
+    p = ManipulatorParams() if plant == "manipulator" else VibroCartParams(friction_model="coulomb")
+    if case not in ("disturbance", "friction"):
         p = dataclasses.replace(p, a1=0.0, a2=0.0)
-    return p, coulomb
+    if plant == "manipulator":
+        smooth, coulomb = dataclasses.replace(p, c1=0.0, c2=0.0), np.array([p.c1, p.c2])
+    else:
+        smooth, coulomb = dataclasses.replace(p, mu=0.0), np.array([0.0, p.coulomb_force])
+    if case != "friction":
+        return smooth, np.zeros(2), smooth
+    return p, coulomb, smooth
 
 
 def integrate_stick_slip(mod, p_smooth, coulomb, tau_fn, y0, t_grid, *, with_disturbance,
@@ -296,14 +293,10 @@ def check_trajectories(plant: str, *, duration: float | None = None, dts=DEFAULT
     refs = {}
     extra = None
     for case, per_stage in TRAJ_CASES:
-        p, coulomb = _traj_params(plant, case)
+        p, coulomb, p_smooth = _traj_params(plant, case)
         if extra is None:
             extra = unmodelled_inertia(plant, pl.load_model(p))
         if case not in refs:
-            p_smooth = p
-            if case == "friction":
-                p_smooth = (dataclasses.replace(p, c1=0.0, c2=0.0) if plant == "manipulator"
-                            else dataclasses.replace(p, mu=0.0))
             refs[case] = integrate_stick_slip(
                 pl.module, p_smooth, coulomb, tau_fn, np.concatenate([q0, qd0]), t_grid,
                 with_disturbance=case != "smooth", extra_inertia=extra)
