@@ -60,8 +60,18 @@ REASON_CYCLE = (
 CART_CHECKED = {"contact elliptic+noslip20 (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}
 
 
+class _Motion:
+    """A prescribed theta(t). Subclasses hold the formulas once, in ``sample(t)`` (on an array
+    of times); ``motion(t)`` is the same at one time, as floats."""
+
+    def __call__(self, t: float):
+        """(theta, theta_dot, theta_ddot) at t."""
+        th, thd, thdd = self.sample(np.array([float(t)]))
+        return float(th[0]), float(thd[0]), float(thdd[0])
+
+
 @dataclasses.dataclass(frozen=True)
-class PendulumMotion:
+class PendulumMotion(_Motion):
     """theta(t) = theta_c + s(t) (Q / w^2) [sin(w t) + (beta / 4) cos(2 w t)] - s(t) Q beta/(4w^2).
 
     Its acceleration (after the ramp s) is -Q [sin(w t) + beta cos(2 w t)]: with
@@ -78,7 +88,7 @@ class PendulumMotion:
     ramp: float = 1.0  # s
 
     def sample(self, t):
-        """(theta, theta_dot, theta_ddot) on an array of times (the same formulas as ``__call__``)."""
+        """(theta, theta_dot, theta_ddot) on an array of times."""
         t = np.asarray(t, dtype=float)
         w, Q, b = self.w, self.Q, self.beta
         u = w * t
@@ -90,25 +100,6 @@ class PendulumMotion:
         s = r**3 * (10 - 15 * r + 6 * r**2)
         sd = 30 * r**2 * (1 - r) ** 2 / self.ramp
         sdd = 60 * r * (1 - r) * (1 - 2 * r) / self.ramp**2
-        return (self.theta_c + s * h, sd * h + s * hd, sdd * h + 2 * sd * hd + s * hdd)
-
-    def __call__(self, t: float):
-        """(theta, theta_dot, theta_ddot) at t."""
-        w, Q, b = self.w, self.Q, self.beta
-        u = w * t
-        A = Q / w**2
-        h = A * (math.sin(u) + 0.25 * b * (math.cos(2 * u) - 1.0))
-        hd = A * w * (math.cos(u) - 0.5 * b * math.sin(2 * u))
-        hdd = -Q * (math.sin(u) + b * math.cos(2 * u))
-        if t >= self.ramp:
-            s, sd, sdd = 1.0, 0.0, 0.0
-        elif t <= 0.0:
-            s, sd, sdd = 0.0, 0.0, 0.0
-        else:
-            r = t / self.ramp
-            s = r**3 * (10 - 15 * r + 6 * r**2)
-            sd = 30 * r**2 * (1 - r) ** 2 / self.ramp
-            sdd = 60 * r * (1 - r) * (1 - 2 * r) / self.ramp**2
         return (self.theta_c + s * h, sd * h + s * hd, sdd * h + 2 * sd * hd + s * hdd)
 
 
@@ -129,7 +120,7 @@ def cart_motions(p: VibroCartParams | None = None) -> dict[str, PendulumMotion]:
 
 
 @dataclasses.dataclass(frozen=True)
-class ReferenceMotion:
+class ReferenceMotion(_Motion):
     """The cart's theta_d (:func:`umsnn_mj.sim.reference.theta_reference`) as a prescribed motion."""
 
     config: CartReferenceConfig = CartReferenceConfig()
@@ -137,10 +128,6 @@ class ReferenceMotion:
 
     def sample(self, t):
         return theta_reference(np.asarray(t, dtype=float), self.theta0, self.config)
-
-    def __call__(self, t: float):
-        th, thd, thdd = self.sample(np.array([float(t)]))
-        return float(th[0]), float(thd[0]), float(thdd[0])
 
 
 SS_STEP = 2e-5  # s, grid of the stick-slip reference (the cart runner's step); error O(h^2)
@@ -224,6 +211,13 @@ def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, con
             "timestep": dt, "t": np.arange(n + 1) * dt, "x": xs}
 
 
+def _normal_reading(friction_model: str) -> str:
+    """The stick-slip model's normal force for a MuJoCo friction model: the contact cart's
+    varies with the pendulum's motion (``"contact"``, N(t)); the ``frictionloss`` variant's
+    force is the constant mu (M + m) g (``"constant"``)."""
+    return "contact" if friction_model == "contact" else "constant"
+
+
 def _drift(t, x, period, ramp):
     """Change of the cycle-mean of x from the first full cycle after the ramp to the last one.
 
@@ -239,8 +233,37 @@ def _drift(t, x, period, ramp):
     return float(last - first)
 
 
+def _default_cycle_rows(p: VibroCartParams, settings, timestep, models: dict) -> list[dict]:
+    """One cycle of the default theta_d for the checked settings: travel vs stick-slip.
+
+    Its reversal (the cart sliding back at the end of the stroke) is what the
+    sinusoids of :func:`cart_motions` do not have, and its travel is what x_d
+    predicts for the closed loop. Figures go into ``models[label]["default cycle"]``.
+    """
+    rows = []
+    cyc = ReferenceMotion()
+    period = cyc.config.period
+    for label, fm, cone, noslip in settings:
+        if label not in CART_CHECKED:
+            continue
+        normal = _normal_reading(fm)
+        ref = analytic_stick_slip_cart(cyc, p, period, normal=normal)
+        r = simulate_prescribed_cart(cyc, dataclasses.replace(p, friction_model=fm), period,
+                                     cone=cone, noslip_iterations=noslip, timestep=timestep)
+        rel = r["x_end"] / ref["x_end"] - 1.0
+        models[label]["default cycle"] = {
+            "x_end": r["x_end"], "analytic_x_end": ref["x_end"], "slips": ref["slips"],
+            "rel_diff_vs_analytic": rel, "track_err": r["track_err"]}
+        rows.append(row("cart travel", f"{label}, default theta_d",
+                        f"one {period:g} s cycle: x {r['x_end']:+.5f} m vs stick-slip N {normal} "
+                        f"{ref['x_end']:+.5f} m (relative)", abs(rel), TOL_CYCLE_REL,
+                        reason=REASON_CYCLE))
+    return rows
+
+
 def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timestep=None) -> dict:
-    """Creep (sub-threshold motion) and net travel (supra-threshold) of each friction model.
+    """Creep (sub-threshold motion) and net travel (supra-threshold) of each friction model,
+    then one cycle of the default theta_d (:func:`_default_cycle_rows`).
 
     Rows with a tolerance are the defaults (the contact model as shipped and the
     Coulomb variant); the other cone/noslip settings are reported for comparison.
@@ -250,10 +273,11 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
     rows = []
     details = {"duration": duration, "limit_N": p.coulomb_force, "gains": [KP, KD], "motions": {},
                "models": {}}
+    ts = np.linspace(0.0, duration, 20001)
     for mname, motion in motions.items():
-        ts = np.linspace(0.0, duration, 20001)
-        Pmax = float(np.abs(vibro_cart.drive_force(*motion.sample(ts), p)).max())
-        Nmin = float(vibro_cart.normal_force(*motion.sample(ts), p).min())
+        sampled = motion.sample(ts)
+        Pmax = float(np.abs(vibro_cart.drive_force(*sampled, p)).max())
+        Nmin = float(vibro_cart.normal_force(*sampled, p).min())
         details["motions"][mname] = {"Q": motion.Q, "w": motion.w, "beta": motion.beta,
                                      "ramp": motion.ramp, "max_drive_N": Pmax,
                                      "max_drive_over_limit": Pmax / p.coulomb_force,
@@ -269,7 +293,7 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
                 "x_end": r["x_end"], "x_max": r["x_max"], "slips": r["slips"]}
     for label, fm, cone, noslip in settings:
         pp = dataclasses.replace(p, friction_model=fm)
-        normal = "contact" if fm == "contact" else "constant"
+        normal = _normal_reading(fm)
         res = {}
         for mname, motion in motions.items():
             r = simulate_prescribed_cart(motion, pp, duration, cone=cone,
@@ -299,24 +323,7 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
                         f"(drive {sup_ratio:.2f} limit)",
                         abs(sup["x_end"] - ref), tol if checked else float("inf"), unit="m",
                         reason=REASON_TRAVEL if checked else info))
-    # one cycle of the default reference (its reversal is what the sinusoids above do not have)
-    cyc = ReferenceMotion()
-    period = cyc.config.period
-    for label, fm, cone, noslip in settings:
-        if label not in CART_CHECKED:
-            continue
-        normal = "contact" if fm == "contact" else "constant"
-        ref = analytic_stick_slip_cart(cyc, p, period, normal=normal)
-        r = simulate_prescribed_cart(cyc, dataclasses.replace(p, friction_model=fm), period,
-                                     cone=cone, noslip_iterations=noslip, timestep=timestep)
-        rel = r["x_end"] / ref["x_end"] - 1.0
-        details["models"][label]["default cycle"] = {
-            "x_end": r["x_end"], "analytic_x_end": ref["x_end"], "slips": ref["slips"],
-            "rel_diff_vs_analytic": rel, "track_err": r["track_err"]}
-        rows.append(row("cart travel", f"{label}, default theta_d",
-                        f"one {period:g} s cycle: x {r['x_end']:+.5f} m vs stick-slip N {normal} "
-                        f"{ref['x_end']:+.5f} m (relative)", abs(rel), TOL_CYCLE_REL,
-                        reason=REASON_CYCLE))
+    rows += _default_cycle_rows(p, settings, timestep, details["models"])
     a_c = analytic[("contact", "supra-threshold")]["x_end"]
     a_k = analytic[("constant", "supra-threshold")]["x_end"]
     details["analytic_contact_minus_constant"] = a_c - a_k
