@@ -28,7 +28,7 @@ forcing evaluated in 10k-step chunks.
 
 It serves both the cart's reference x_d (:mod:`umsnn_mj.sim.reference`) and the
 cross-check's analytic reference for the contact cart's travel
-(:mod:`umsnn_mj.crosscheck`).
+(:mod:`umsnn_mj.crosscheck.friction`).
 """
 
 from __future__ import annotations
