@@ -20,6 +20,10 @@ CASES = [
                                 "controller.regressor_sign=-1", "sim.control_every=2",
                                 "sim.timestep=5e-4"]),
     ("vibro-cart", "default", []),
+    ("manipulator", "default", ["law=pd"]),
+    ("manipulator", "default", ["law=computed-torque", "params.gravity=printed", "params.fv2=0.1"]),
+    ("vibro-cart", "default", ["law=computed-torque", "params.k=0.1", "params.c=0.01"]),
+    ("vibro-cart", "default", ["law=pd", "baseline.kp=5"]),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]
 

@@ -99,6 +99,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="summarise when done (plots, summary.md)")
     p.add_argument("--no-progress", action="store_true")
 
+    p = sub.add_parser("robustness", help="the scorecard: every law under perturbation families "
+                                          "(noise, delay, lag, saturation, pushes, model error)")
+    _plant_arg(p)
+    p.add_argument("--laws", default=None,
+                   help="comma-separated: paper, theorem1, pd, computed-torque (default: all)")
+    p.add_argument("--quick", action="store_true",
+                   help="3 levels x 2 seeds, 20 s arm runs (into runs/robustness/<plant>-quick)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
+    p.add_argument("--workers", type=int, default=None, help="parallel rollouts (default: all cores)")
+    p.add_argument("--out", default=None, help="folder (default runs/robustness/<plant>)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="shorter rollouts for a smoke test (the task's criteria judge them as they are)")
+    p.add_argument("--no-progress", action="store_true")
+
     p = sub.add_parser("summarize", help="plots and summary.md of a sweep's results folder")
     p.add_argument("out", help="the sweep's results folder")
 
@@ -208,6 +223,13 @@ def _dispatch(args) -> int:
         return sweep_cli(args.spec, backend=args.backend, address=args.address, workers=args.workers,
                          plot=args.plot, out=args.out, progress=not args.no_progress,
                          duration=args.duration)
+    if args.command == "robustness":
+        from umsnn_mj.studies.robustness import robustness_cli
+
+        laws = [x.strip() for x in args.laws.split(",") if x.strip()] if args.laws else None
+        return robustness_cli(plant=args.plant, laws=laws, quick=args.quick, backend=args.backend,
+                              address=args.address, workers=args.workers, out=args.out,
+                              progress=not args.no_progress, duration=args.duration)
     if args.command == "summarize":
         from umsnn_mj.studies.sweep import summarize_cli
 

@@ -127,7 +127,7 @@ C_Q, C_REF, C_ERR, C_TAU, C_TAU_APPLIED, C_ALPHA = 1, 5, 11, 17, 21, 22
 
 def work_size(n_alpha: int, n_nodes: int) -> int:
     """Length of the scratch array control_step works in (no allocation per step)."""
-    return 22 + n_alpha + n_nodes
+    return max(22 + n_alpha + n_nodes, 28)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -262,6 +262,98 @@ def control_step(t, y, ytrue, ref, g, centres, st, p, r, w):
     return OK
 
 
+# the baselines (control.baselines): law code and gains in ``bg``
+LAW_CODE = {"adaptive-nn": 0, "pd": 1, "computed-torque": 2}
+BG_LAW, BG_KP, BG_KD = range(3)
+
+
+def pack_baseline(law: str, baseline) -> np.ndarray:
+    return np.array([LAW_CODE[law], baseline.kp, baseline.kd], dtype=float)
+
+
+@numba.njit(cache=True, nogil=True)
+def _bias_terms(plant, q, qd, pn, out):
+    """D (4: d00, d01, d10, d11) and h = C qdot + G + K q + F(qdot) (2) of the nominal model,
+    for the computed-torque baseline (plants.*.mass_matrix, bias, stiffness, friction)."""
+    if plant == 0:
+        m1, m2, l1, lc1, lc2, I1, I2, fv1, fv2, c1, c2, g = (pn[0], pn[1], pn[2], pn[3], pn[4],
+                                                             pn[5], pn[6], pn[7], pn[8], pn[9],
+                                                             pn[10], pn[11])
+        a0 = m2 * (l1 * l1 + lc2 * lc2) + m1 * lc1 * lc1 + I1 + I2
+        a1 = m2 * lc2 * l1
+        a2 = I2 + m2 * lc2 * lc2
+        c = np.cos(q[1])
+        out[0] = a0 + 2.0 * a1 * c
+        out[1] = a1 * c + a2
+        out[2] = out[1]
+        out[3] = a2
+        hh = m2 * lc2 * l1 * np.sin(q[1])
+        g12 = m2 * lc2 * g * np.cos(q[0] + q[1])
+        out[4] = (-hh * qd[1]) * qd[0] + (-hh * (qd[0] + qd[1])) * qd[1] \
+            + (m2 * l1 + m1 * lc1) * g * np.cos(q[0]) + g12 + fv1 * qd[0] + c1 * np.sign(qd[0])
+        out[5] = (hh * qd[0]) * qd[0] + g12 + fv2 * qd[1] + c2 * np.sign(qd[1])
+    else:
+        M, m, l, g, mu, k, c, fv = pn[0], pn[1], pn[2], pn[3], pn[4], pn[5], pn[6], pn[7]
+        off = -m * l * np.cos(q[0])
+        out[0] = m * l * l
+        out[1] = off
+        out[2] = off
+        out[3] = M + m
+        out[4] = -m * g * l * np.sin(q[0]) + k * q[0] + c * qd[0]
+        out[5] = (m * l * np.sin(q[0]) * qd[0]) * qd[0] + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1])
+
+
+@numba.njit(cache=True, nogil=True)
+def baseline_step(t, y, ytrue, ref, g, bg, p, pn, r, w):
+    """One step of a baseline (control.baselines: PD on the driven joint, or collocated
+    partial feedback linearisation with the nominal model), recorded like control_step:
+    tau_c = tau, the adaptive states zero. Returns OK or a torque code."""
+    plant = int(g[G_PLANT])
+    na = 5 if plant == 0 else 4
+    q, qd, qt, qdt = w[0:2], w[2:4], w[4:6], w[6:8]
+    rho, rhod, delta = w[8:10], w[10:12], w[12:14]
+    for i in range(2):
+        q[i] = y[i]
+        qd[i] = y[2 + i]
+        lam = g[G_LC] if i == 0 else g[G_LN]
+        qt[i] = q[i] - ref[i]
+        qdt[i] = qd[i] - ref[2 + i]
+        rho[i] = ref[2 + i] - lam * qt[i]
+        rhod[i] = ref[4 + i] - lam * qdt[i]
+        delta[i] = qd[i] - rho[i]
+    kp, kd = bg[BG_KP], bg[BG_KD]
+    if int(bg[BG_LAW]) == 1:
+        tau = -kp * qt[0] - kd * qdt[0]
+    else:
+        Dh = w[22:28]
+        _bias_terms(plant, q, qd, pn, Dh)
+        v = ref[4] - kd * qdt[0] - kp * qt[0]
+        tau = (Dh[0] - Dh[1] * Dh[2] / Dh[3]) * v + Dh[4] - Dh[1] * Dh[5] / Dh[3]
+    td0 = 0.0
+    td1 = 0.0
+    if g[G_DIST] > 0.5:
+        s = np.sin(p[-1] * t)
+        td0 = p[-3] * s
+        td1 = p[-2] * s
+    r[0] = t
+    r[1], r[2], r[3], r[4] = ytrue[0], ytrue[1], ytrue[2], ytrue[3]
+    for i in range(6):
+        r[5 + i] = ref[i]
+    r[11], r[12], r[13], r[14], r[15], r[16] = qt[0], qt[1], qdt[0], qdt[1], delta[0], delta[1]
+    r[17], r[18], r[19], r[20] = tau, tau, 0.0, 0.0
+    for i in range(na + 3):
+        r[C_ALPHA + i] = 0.0  # alpha_hat, w_hat_norm, eta, kappa: a baseline does not adapt
+    r[C_ALPHA + 3 + na] = _chi(plant, q, qd, rho, rhod, p)
+    r[C_ALPHA + 4 + na] = 0.0
+    r[C_ALPHA + 5 + na] = td0
+    r[C_ALPHA + 6 + na] = td1
+    if not np.isfinite(tau):
+        return NONFINITE_TAU
+    if abs(tau) > g[G_TAU_MAX]:
+        return TAU_BOUND
+    return OK
+
+
 # perturbation gains (sim.perturb.Perturbations.gains) and record rows (rows())
 PG_MDELAY, PG_TDELAY, PG_ALAG, PG_TLIMIT, PG_LO, PG_HI, PG_NQ, PG_NQD, PG_NTAU, PG_PUSH = range(10)
 
@@ -349,16 +441,19 @@ MJ_STEP = _mj_step_cfunc()
 
 @numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
-              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w, pert, pg, mbuf, tbuf, lag):
+              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w, pert, pg, mbuf, tbuf, lag, bg,
+              pn):
     """Control steps k0 .. k1-1 with their physics, all compiled, without the GIL (a log
     writer thread runs meanwhile). ``ref``, ``rec`` and ``pert`` hold this chunk's rows
     (row j is step k0 + j); ``pg``, ``mbuf``, ``tbuf``, ``lag`` the perturbation channels
-    (sim.perturb). Returns (k, code): code OK and k = k1 when the chunk ran through; else
+    (sim.perturb); ``bg``, ``pn`` the law code with a baseline's gains and the nominal
+    plant (pack_baseline, pack_plant). Returns (k, code): code OK and k = k1 when the chunk ran through; else
     the step count done so far and why it stopped (a torque code after recording step
     k-1, a state or BAD_QACC code after its physics)."""
     ytrue = w[14:18]
     y = w[18:22]
     C_DIST = C_ALPHA + 5 + (5 if int(g[G_PLANT]) == 0 else 4)
+    law = int(bg[BG_LAW])
     for k in range(k0, k1):
         j = k - k0
         if k > 0:  # the state left by the previous step's physics
@@ -367,7 +462,10 @@ def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qp
                 return k, code
         measure(k, qpos, qvel, qadr, vadr, pert[j], pg, mbuf, ytrue, y)
         r = rec[j]
-        code = control_step(k * dt_c, y, ytrue, ref[j], g, centres, st, p, r, w)
+        if law == 0:
+            code = control_step(k * dt_c, y, ytrue, ref[j], g, centres, st, p, r, w)
+        else:
+            code = baseline_step(k * dt_c, y, ytrue, ref[j], g, bg, p, pn, r, w)
         if code != OK:
             r[C_TAU_APPLIED] = np.nan  # nothing applied: the run stops here
             r[C_DIST + 2], r[C_DIST + 3] = pert[j, 5], pert[j, 6]

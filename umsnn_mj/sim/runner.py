@@ -27,7 +27,6 @@ import numpy as np
 
 from umsnn_mj.control.adaptive import AdaptiveNNController
 from umsnn_mj.control.baselines import ComputedTorqueController, PDController
-from umsnn_mj.errors import ConfigError
 from umsnn_mj.log.schema import TOPICS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
@@ -200,8 +199,8 @@ def _state_bad(data, qadr, vadr, sim, bad_qacc) -> bool:
 class Simulation:
     """One closed-loop run of ``cfg``, stepped chunk by chunk (see the module docstring).
 
-    ``fast`` (default: on for the adaptive NN law) runs the compiled loop of
-    :mod:`umsnn_mj.control.fast`; ``fast=False`` the readable AdaptiveNNController.
+    ``fast`` (default: on) runs the compiled loop of :mod:`umsnn_mj.control.fast` (the
+    paper's law and the baselines); ``fast=False`` the readable controller objects.
     Both give the same trajectory (tests/test_fast.py). ``model`` overrides the
     compiled model. :meth:`run` steps to the end; after an exception raised inside it,
     :meth:`result` still describes the steps done (metrics up to the last whole chunk).
@@ -210,9 +209,7 @@ class Simulation:
     def __init__(self, cfg: RunConfig, *, model=None, fast: bool | None = None):
         plant = get_plant(cfg.plant)
         if fast is None:
-            fast = cfg.law == "adaptive-nn"
-        if fast and cfg.law != "adaptive-nn":
-            raise ConfigError(f"the fast path implements the adaptive NN law only, not law={cfg.law!r}")
+            fast = True
         if fast:
             from umsnn_mj.control import fast as fk
 
@@ -333,6 +330,13 @@ class Simulation:
         self._work = np.zeros(fk.work_size(self.ctrl.n_alpha, cfg.controller.n_nodes))
         self._qadr64, self._vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
         self._pgains = self.perturb.gains()
+        self._bgains = fk.pack_baseline(cfg.law, cfg.baseline)
+        self._pnom = fk.pack_plant(cfg.plant, cfg.params)  # the nominal model (computed torque)
+        if cfg.law != "adaptive-nn":  # a baseline has no adaptive state: zeros of the right size
+            self._fstate = np.zeros(2 + 2 * self.ctrl.n_alpha + cfg.controller.n_nodes)
+            self._centres = np.zeros((cfg.controller.n_nodes, 10))
+        else:
+            self._centres = self.ctrl.centres
 
     def _fast_chunk(self, k0, k1, ref, rows, pert):
         """Returns (steps done, reason or "", t_diverged)."""
@@ -340,9 +344,9 @@ class Simulation:
         k_new, code = fk.run_chunk(k0, k1, dt_c, sim.control_every, fk.MJ_STEP, self.model._address,
                                    data._address, data.warning.number, self.bad_qacc, data.qpos,
                                    data.qvel, self._qadr64, self._vadr64, data.ctrl, self.act,
-                                   data.qfrc_applied, ref, self._gains, self.ctrl.centres, self._fstate,
+                                   data.qfrc_applied, ref, self._gains, self._centres, self._fstate,
                                    self._ptrue, rows, self._work, pert, self._pgains, pt.mbuf, pt.tbuf,
-                                   pt.lag)
+                                   pt.lag, self._bgains, self._pnom)
         if code == fk.OK:
             if k_new == self.n:
                 return self._final_state(k_new)

@@ -92,7 +92,7 @@ from umsnn_mj.errors import ConfigError
 
 TOP_FIELDS = ("name", "plant", "preset", "duration", "metrics", "objective", "logs", "out",
               "base", "grid", "random", "monte_carlo", "variants")
-SECTIONS = ("params", "controller", "baseline", "reference", "sim", "model_error_pct")
+SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "perturb", "model_error_pct")
 DIST_FIELDS = ("low", "high", "log", "choices", "mean", "sigma")
 MC_DIST_FIELDS = DIST_FIELDS + ("pct",)
 RANDOM_TAG, MC_TAG = 0, 1  # second word of the draw seed, so [random] and [monte_carlo] differ
@@ -199,7 +199,8 @@ def known_metrics(plant: str) -> tuple[str, ...]:
     n = 3
     topics = {"/state": {"t": np.arange(n) * 0.1, "q": np.zeros((n, 2))},
               "/errors": {"q_tilde": np.zeros((n, 2))}, "/control": {"tau": np.zeros(n)}}
-    names = [k for k in compute_metrics(topics, plant=plant, settle_time=0.0, band=1.0)
+    names = [k for k in compute_metrics(topics, plant=plant, settle_time=0.0, band=1.0, tau_alarm=1.0,
+                                        cycle=1.0 if plant == "vibro-cart" else None)
              if k not in ("diverged", "settle_time", "band")]
     order = ("rms_", "max_", "iae_", "settling_time_", "tau_", "cart_", "t_", "n_")
     return tuple(sorted(names, key=lambda k: next(i for i, p in enumerate(order + ("",))
