@@ -64,6 +64,13 @@
   </worldbody>
 
   <actuator>
-    <motor name="shoulder" joint="shoulder" gear="1"/>
+    <!-- ctrl is the shoulder torque in N m (gear 1). MuJoCo clamps ctrl to ctrlrange, and
+         dm_control's action_spec reports it. +-100 N m: twice the paper's Fig. 5 envelope
+         ([-20, 50] N m) and above the long-horizon target |tau| <= 60 N m (sim.tau_alarm),
+         so the paper's transient is never clipped; the default preset peaks at 8.13 N m
+         (60 s), theorem1 at 8.13, the pd and computed-torque baselines at 8.34 and 8.05.
+         The runner's divergence check sim.tau_max (1e4 N m, on the law's command) is a
+         separate thing. -->
+    <motor name="shoulder" joint="shoulder" gear="1" ctrllimited="true" ctrlrange="-100 100"/>
   </actuator>
 </mujoco>

@@ -67,6 +67,12 @@
   </worldbody>
 
   <actuator>
-    <motor name="pendulum" joint="pendulum" gear="1"/>
+    <!-- ctrl is the pendulum torque in N m (gear 1). MuJoCo clamps ctrl to ctrlrange, and
+         dm_control's action_spec reports it. +-2 N m: about 5 m g l (0.41 N m, the bob's
+         largest gravity torque) and 2.3 times the default preset's peak of 0.86 N m (6.6 s,
+         contact and Coulomb models; pd and computed-torque baselines 0.86 too), a small
+         geared motor. The runner's divergence check sim.tau_max (1e4 N m, on the law's
+         command) is a separate thing. -->
+    <motor name="pendulum" joint="pendulum" gear="1" ctrllimited="true" ctrlrange="-2 2"/>
   </actuator>
 </mujoco>

@@ -6,7 +6,7 @@ import pytest
 from umsnn_mj.control.fast import N_GAINS, pack_gains
 from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
-from umsnn_mj.sim.runner import layout, simulate
+from umsnn_mj.sim.runner import build_model, layout, simulate
 
 CASES = [
     ("manipulator", "default", []),
@@ -40,7 +40,13 @@ def test_fast_matches_plain(plant, preset, extra):
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_fast_detects_divergence_like_plain(plant):
     cfg = get_preset(plant, "paper-literal")
-    a, b = simulate(cfg, fast=True, keep=True), simulate(cfg, fast=False, keep=True)
+    # the paper's unlimited motor (MuJoCo's ctrl clamp off): with the MJCF's +-2 N m motor the
+    # literal cart does not diverge (tests/test_runner.py), and this test needs a divergence
+    import mujoco  # after umsnn_mj, which picks MUJOCO_GL before mujoco is first imported
+
+    model = build_model(cfg)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    a, b = (simulate(cfg, fast=f, keep=True, model=model) for f in (True, False))
     assert a.diverged and a.n_steps == b.n_steps and a.reason == b.reason and a.t_diverged == b.t_diverged
 
 

@@ -190,6 +190,33 @@ def test_cart_rests_on_floor():
     assert total == pytest.approx(VibroCartParams().coulomb_force / 0.01, rel=1e-2)
 
 
+# --- the motors' torque range ------------------------------------------------------------------
+
+# N m: the ctrlrange of each shipped motor (MuJoCo clamps ctrl to it; dm_control's action_spec
+# reports it). Above every default preset's peak |tau| (arm 8.13 N m in 60 s; cart 0.86 N m in
+# 6.6 s, both friction models), so the default runs are the same with and without it.
+MOTOR_RANGE = {"manipulator.xml": 100.0, "vibro_cart.xml": 2.0, "vibro_cart_coulomb.xml": 2.0}
+
+
+@pytest.mark.parametrize("filename", sorted(MOTOR_RANGE))
+def test_motor_range_is_limited(filename):
+    r = MOTOR_RANGE[filename]
+    module = manipulator if filename == manipulator.MJCF_FILE else vibro_cart
+    friction = {"vibro_cart.xml": "contact", "vibro_cart_coulomb.xml": "coulomb"}.get(filename)
+    loaded = (module.load_model() if friction is None
+              else module.load_model(VibroCartParams(friction_model=friction)))
+    for model in (_raw(filename), loaded):
+        act = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, module.ACTUATOR)
+        assert model.actuator_ctrllimited[act] == 1
+        np.testing.assert_array_equal(model.actuator_ctrlrange[act], [-r, r])
+        assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL  # clamped
+    # MuJoCo applies clip(ctrl): a command beyond the range gives the range's torque
+    data = mujoco.MjData(loaded)
+    data.ctrl[0] = 10 * r
+    mujoco.mj_forward(loaded, data)
+    assert data.actuator_force[0] == r
+
+
 # --- found from anywhere -----------------------------------------------------------------------
 
 

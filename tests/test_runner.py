@@ -10,11 +10,22 @@ from umsnn_mj.errors import ConfigError
 from umsnn_mj.sim.config import RunConfig, SimConfig, apply_overrides, from_dict
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.run import rollout_metrics
-from umsnn_mj.sim.runner import simulate
+from umsnn_mj.sim.runner import build_model, simulate
 
 
 def short(plant, preset="default", *extra, duration=1.0):
     return apply_overrides(get_preset(plant, preset), [f"sim.duration={duration}", *extra])
+
+
+def unlimited_motor(cfg):
+    """cfg's model with MuJoCo's clamp of ctrl to the motor's ctrlrange off: the motor the paper
+    assumes, with no torque limit (bit for bit the model before the MJCF had a ctrlrange)."""
+    import mujoco  # here, after umsnn_mj: imported first, mujoco would keep umsnn_mj from
+    # choosing the headless MUJOCO_GL and dm_control would try GLFW
+
+    model = build_model(cfg)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    return model
 
 
 def test_manipulator_default_tracks_60s():
@@ -37,7 +48,11 @@ def test_cart_default_moves_forward():
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_paper_literal_diverges_early_and_says_why(plant):
-    r = simulate(get_preset(plant, "paper-literal"), keep=True)
+    # As printed, on the paper's unlimited motor: 12 ms (arm), 8 ms (cart). With the MJCF's
+    # motor the arm diverges at 30 ms, and the cart does not diverge in 6.6 s: its +-2 N m
+    # clamp holds the state while the law's command chatters up to 476 N m (measured).
+    cfg = get_preset(plant, "paper-literal")
+    r = simulate(cfg, keep=True, model=unlimited_motor(cfg))
     assert r.diverged
     assert r.t_diverged < 0.1  # s: the literal law blows up within milliseconds
     assert "tau" in r.reason or "state" in r.reason or "acceleration" in r.reason
@@ -137,7 +152,10 @@ def test_printed_reference_step_is_what_breaks_the_default():
 def test_nothing_in_the_law_steers_q2():
     """Deviation: tau_n acts through delta_c only. If q2d is not the zero-dynamics response
     (here: eq 51 without the disturbance), q2 drifts and the loop eventually blows up."""
-    r = simulate(short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0), keep=True)
+    cfg = short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0)
+    # on the paper's unlimited motor; the MJCF's +-100 N m clamp keeps the state bounded for the
+    # 8 s (the command still reaches 6.7e3 N m, measured) and the run is not called diverged
+    r = simulate(cfg, keep=True, model=unlimited_motor(cfg))
     e2 = np.abs(r.topics["/errors"]["q_tilde"][:, 1])
     assert e2.max() > 0.5  # rad; with the disturbance in q2d it stays below 0.06
     assert r.diverged  # measured: |tau| > 1e4 N m at t = 4.97 s
