@@ -43,8 +43,8 @@ def test_fast_matches_plain(plant, preset, extra):
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_fast_detects_divergence_like_plain(plant):
-    cfg = get_preset(plant, "paper-literal")
-    a, b = simulate(cfg, fast=True, keep=True), simulate(cfg, fast=False, keep=True)
+    cfg = get_preset(plant, "paper-literal")  # the paper's unlimited motor: it diverges
+    a, b = (simulate(cfg, fast=f, keep=True) for f in (True, False))
     assert a.diverged and a.n_steps == b.n_steps and a.reason == b.reason and a.t_diverged == b.t_diverged
 
 

@@ -210,7 +210,7 @@ def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: Manipula
 
 
 def load_model(p: ManipulatorParams | None = None, *, path=None, timestep: float | None = None,
-               integrator: str | None = None, return_xml: bool = False):
+               integrator: str | None = None, return_xml: bool = False, motor_limit: bool = True):
     """Compile the MJCF with ``p`` applied through MjSpec (masses, inertias, friction, gravity)."""
     from umsnn_mj.models import compile_spec, find, integrator_enum, load_spec, model_path
 
@@ -232,6 +232,10 @@ def load_model(p: ManipulatorParams | None = None, *, path=None, timestep: float
         spec.option.timestep = timestep
     if integrator is not None:
         spec.option.integrator = integrator_enum(integrator)
+    if not motor_limit:  # the paper's unlimited motor: MuJoCo does not clamp ctrl to ctrlrange
+        import mujoco
+
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
     model = compile_spec(spec, path)
     return (model, spec.to_xml()) if return_xml else model
 

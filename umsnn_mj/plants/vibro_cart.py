@@ -179,7 +179,7 @@ def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
 
 def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float | None = None,
                integrator: str | None = None, noslip_iterations: int | None = None,
-               cone: str | None = None, return_xml: bool = False):
+               cone: str | None = None, return_xml: bool = False, motor_limit: bool = True):
     """Compile the MJCF of ``p.friction_model`` with ``p`` applied through MjSpec."""
     import mujoco
 
@@ -213,6 +213,10 @@ def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float |
         spec.option.timestep = timestep
     if integrator is not None:
         spec.option.integrator = integrator_enum(integrator)
+    if not motor_limit:  # the paper's unlimited motor: MuJoCo does not clamp ctrl to ctrlrange
+        import mujoco
+
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
     if noslip_iterations is not None:
         spec.option.noslip_iterations = int(noslip_iterations)
     if cone is not None:

@@ -36,6 +36,7 @@ class SimConfig:
     integrator: typing.Literal["euler", "rk4", "implicit", "implicitfast"] = "rk4"  # MuJoCo's integrator
     control_every: int = 1  # physics steps per control step (control period = timestep * this)
     disturbance: bool = True  # apply tau_d(t) through qfrc_applied
+    motor_limit: bool = True  # the MJCF motor's ctrlrange limits the torque (MuJoCo clamps ctrl); false: unlimited, as the paper's model
     tau_max: float = 1e4  # N m, |tau| beyond this stops the run as diverged
     state_max: float = 1e3  # |q| or |qdot| beyond this stops the run as diverged
     settle_time: float = 4.0  # s, metrics after this window (the paper: "after about 4 s")

@@ -54,8 +54,11 @@ def clip(x: float, lo: float, hi: float) -> float:
 
 def ctrl_clamp(model, act: int) -> tuple[float, float]:
     """The actuator's ctrlrange as MuJoCo applies it ((-inf, inf) when not ctrllimited)."""
+    import mujoco
+
     lo, hi = model.actuator_ctrlrange[act]
-    limited = bool(model.actuator_ctrllimited[act]) and lo < hi
+    clamped = not (model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL))
+    limited = clamped and bool(model.actuator_ctrllimited[act]) and lo < hi
     return (float(lo), float(hi)) if limited else (-math.inf, math.inf)
 
 

@@ -30,14 +30,15 @@ def manipulator_paper_literal() -> RunConfig:
     q1d = 0.5 pi (1 + sin 0.1 t) from t = 0 (1.48 rad from q1(0) = 0.09), alpha_hat(0) = 0,
     the printed Y_c sign, the printed projection labels, RK4 at 1 ms, a1 = a2 = 0.2.
     Open choices that the print does not fix take the package defaults (eta(0) = 0.5, real
-    odd root, n = 2, RBF layout, W_N = 10). Expected to diverge within tens of ms."""
+    odd root, n = 2, RBF layout, W_N = 10). The paper's motor has no torque limit
+    (``sim.motor_limit=false``; the MJCF's is +-100 N m). Expected to diverge within tens of ms."""
     return RunConfig(
         plant="manipulator", preset="paper-literal",
         params=ManipulatorParams(gravity="printed"),
         controller=ControllerConfig(**ARM_GAINS, theorem=2, sign="sgn", g_model=9.81,
                                     regressor_sign=-1, projection="printed"),
         reference=ManipulatorReferenceConfig(ramp=0.0),
-        sim=SimConfig(duration=60.0, timestep=1e-3),
+        sim=SimConfig(duration=60.0, timestep=1e-3, motor_limit=False),
         q0=(0.09, -0.09),
     )
 
@@ -74,7 +75,8 @@ def manipulator_theorem1() -> RunConfig:
 def cart_paper_literal() -> RunConfig:
     """Sec. 4.2 as printed: the paper's cart gains, sgn(), a1 = a2 = 0.2 (the mismatched 0.2 N
     exceeds the friction limit mu (M + m) g = 0.063 N), RK4 at 1 ms, 6.6 s. theta_d and x_d are
-    the default's (the paper shows theta_d only in a figure). Expected to diverge: the loop is
+    the default's (the paper shows theta_d only in a figure). The paper's motor has no torque
+    limit (``sim.motor_limit=false``; the MJCF's is +-2 N m). Expected to diverge: the loop is
     too stiff for 1 ms."""
     return RunConfig(
         plant="vibro-cart", preset="paper-literal",
@@ -82,7 +84,7 @@ def cart_paper_literal() -> RunConfig:
         controller=ControllerConfig(**CART_GAINS, theorem=2, sign="sgn", g_model=9.81,
                                     projection="printed"),
         reference=CartReferenceConfig(),
-        sim=SimConfig(duration=6.6, timestep=1e-3, settle_time=1.0, band=0.02),
+        sim=SimConfig(duration=6.6, timestep=1e-3, settle_time=1.0, band=0.02, motor_limit=False),
         q0=(np.pi / 3, 0.0), qd0=(0.0, 0.0),
     )
 

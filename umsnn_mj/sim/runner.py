@@ -83,7 +83,8 @@ class Rollout:
 def build_model(cfg: RunConfig, *, return_xml: bool = False):
     plant = get_plant(cfg.plant)
     return plant.load_model(cfg.true_params(), path=cfg.mjcf or None, timestep=cfg.sim.timestep,
-                            integrator=cfg.sim.integrator, return_xml=return_xml)
+                            integrator=cfg.sim.integrator, return_xml=return_xml,
+                            motor_limit=cfg.sim.motor_limit)
 
 
 def build_controller(cfg: RunConfig):
