@@ -153,6 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="foxglove-layout.json",
                    help="layout file (with both plants: <stem>-<plant>.json beside it)")
 
+    p = sub.add_parser("pictures", help="the README's images from fresh runs (a frame of each "
+                                        "plant, the tracking and travel figures)")
+    p.add_argument("-o", "--out", default="docs/images", help="folder (default docs/images)")
+
     p = sub.add_parser("report", help="run the presets and write runs/report/REPORT.md")
     p.add_argument("--out", default="runs/report")
     p.add_argument("--quick", action="store_true", help="short runs (for tests), not the paper's durations")
@@ -273,6 +277,12 @@ def _dispatch(args) -> int:
         for plant in plants:
             path = out if len(plants) == 1 else out.with_name(f"{out.stem}-{plant}{out.suffix or '.json'}")
             print(write_layout(path, plant))
+        return 0
+    if args.command == "pictures":
+        from umsnn_mj.viz.pictures import make_pictures
+
+        for p in make_pictures(args.out):
+            print(p)
         return 0
     if args.command == "report":
         from umsnn_mj.viz.report import report_cli
