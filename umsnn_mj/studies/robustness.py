@@ -216,8 +216,10 @@ def scorecard(plant: str, laws, rows: list[dict], results: list[dict], travel0=N
         scores = [v for v in fam_scores.values() if v is not None]
         card["laws"][law] = {"families": fam_scores, "levels": levels,
                              "overall": sum(scores) / len(scores) if scores else None}
-    card["families"] = {f: {"label": x.label, "levels": [str(v) for v in x.levels],
-                            "stochastic": x.stochastic} for f, x in fams.items()}
+    run_levels = {f: [str(v) for v in x.levels if any(str(v) in card["laws"][law]["levels"].get(f, {})
+                                                    for law in laws)] for f, x in fams.items()}
+    card["families"] = {f: {"label": x.label, "levels": run_levels[f], "stochastic": x.stochastic}
+                        for f, x in fams.items() if run_levels[f]}
     return card
 
 
@@ -295,11 +297,13 @@ def markdown(card: dict) -> str:
         overall = "n/a" if s["overall"] is None else f"**{s['overall']:.2f}**"
         lines.append(f"| {law} | " + " | ".join(cells) + f" | {overall} |")
     lines.append("")
+    lines += ["Success per level (level 0 / off: the unperturbed run):", "",
+              "| family | levels | " + " | ".join(laws) + " |", "|---|---|" + "---|" * len(laws)]
     for f in fams:
         info = card["families"][f]
-        lines.append(f"{f} ({info['label']}), success per level: " + "; ".join(
-            f"{law} " + " ".join(f"{card['laws'][law]['levels'].get(f, {}).get(lv, float('nan')):.2f}"
-                                 for lv in info["levels"]) for law in laws))
+        cells = [" ".join(f"{card['laws'][law]['levels'].get(f, {}).get(lv, float('nan')):.2f}"
+                          for lv in info["levels"]) for law in laws]
+        lines.append(f"| {f} | {info['label']}: {', '.join(info['levels'])} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
