@@ -156,6 +156,62 @@ def test_cart_regressor_used_with_four_parameters():
     assert np.isfinite(out.tau) and c.state.alpha_hat.shape == (4,)
 
 
+# --- the robustness switches of issue 9 (off by default) ------------------------------------
+
+def test_tau_n_saturation():
+    c = make(K2=5.0, eta0=0.5, sign="sgn", tau_n_max=0.8)
+    # |dn|(|eta| + K2) = 0.2 * 5.5 = 1.1 > 0.8: -sgn(dc) 0.8
+    assert c.tau_n(0.3, -0.2) == pytest.approx(-0.8)
+    assert c.tau_n(-0.3, 0.2) == pytest.approx(0.8)
+    # below the bound it is the printed 40b
+    assert c.tau_n(0.3, -0.1) == pytest.approx(make(K2=5.0, eta0=0.5, sign="sgn").tau_n(0.3, -0.1))
+    t = make(K2=5.0, eta0=0.5, sign="tanh", sign_eps=0.1, tau_n_max=0.8)
+    assert t.tau_n(0.05, 0.2) == pytest.approx(-np.tanh(0.5) * 0.8)
+
+
+def test_eta_exact_step_is_the_solution_of_40d():
+    # eta_dot = eta^(1/5) b with b held: eta^(4/5) falls linearly at 0.8 b
+    c = make(K3=20.0, eta0=0.5, n=2, eta_step="exact")
+    dn, b = 0.3, -20.0 * 0.09
+    want = (0.5**0.8 + 0.8 * b * 1e-3) ** 1.25
+    assert c.eta_next(dn, 0.0, 0.0) == pytest.approx(want, rel=1e-12)
+    # a fine Euler integration over the same step agrees
+    e = 0.5
+    for _ in range(10_000):
+        e += 1e-7 * e**0.2 * b
+    assert c.eta_next(dn, 0.0, 0.0) == pytest.approx(e, rel=1e-6)
+    # negative eta: |eta| shrinks the same way, the sign is kept
+    c.state.eta = -0.5
+    assert c.eta_next(dn, 0.0, 0.0) == pytest.approx(-want, rel=1e-12)
+    # a step that would cross zero stops at zero (Euler would overshoot to the other side)
+    c.state.eta = 1e-6
+    assert c.eta_next(10.0, 0.0, 0.0) == 0.0
+    assert make(K3=20.0, eta0=1e-6, n=2).eta_next(10.0, 0.0, 0.0) < 0.0
+    c.state.eta = 0.0
+    assert c.eta_next(10.0, 0.0, 0.0) == 0.0
+
+
+def test_eta_leakage_emod_clip_deadzone():
+    dn, chi = 0.1, 0.5
+    base = make(K3=20.0, eta0=-32.0, n=2)
+    d0 = base.eta_dot(dn, chi, 0.0)  # 0.5, see test_eta_eq_40d_real_odd_root
+    assert make(K3=20.0, eta0=-32.0, n=2, eta_leak=2.0).eta_dot(dn, chi, 0.0) == pytest.approx(d0 + 64.0)
+    assert make(K3=20.0, eta0=-32.0, n=2, eta_emod=2.0).eta_dot(dn, chi, 0.0) == pytest.approx(d0 + 6.4)
+    assert make(K3=20.0, eta0=-32.0, n=2, eta_max=3.0).eta_next(dn, chi, 0.0) == -3.0
+    dz = make(K3=20.0, eta0=-32.0, n=2, eta_deadzone=0.2)
+    assert dz.eta_dot(dn, chi, 0.0) == 0.0 and dz.eta_next(dn, chi, 0.0) == -32.0
+    assert dz.eta_dot(0.3, chi, 0.0) == pytest.approx(base.eta_dot(0.3, chi, 0.0))
+    # with everything off eta_next is the Euler step of 40d
+    assert base.eta_next(dn, chi, 0.0) == -32.0 + 1e-3 * d0
+
+
+@pytest.mark.parametrize("kw", [dict(tau_n_max=-1.0), dict(eta_leak=float("nan")), dict(eta_emod=-1.0),
+                                dict(eta_max=-1.0), dict(eta_deadzone=-0.1), dict(eta_step="rk4")])
+def test_bad_switch_values(kw):
+    with pytest.raises(ConfigError):
+        ControllerConfig(**kw)
+
+
 @pytest.mark.parametrize("kw", [dict(theorem=3), dict(K1=-1.0), dict(sign="sign"),
                                 dict(projection="maybe"), dict(Lambda=(1.0,)), dict(n=0)])
 def test_bad_controller_config(kw):

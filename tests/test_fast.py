@@ -20,6 +20,16 @@ CASES = [
                                 "controller.regressor_sign=-1", "sim.control_every=2",
                                 "sim.timestep=5e-4"]),
     ("vibro-cart", "default", []),
+    # the switches of issue 9, each with a value that acts within 0.4 s (checked below)
+    ("manipulator", "default", ["controller.tau_n_max=0.02"]),
+    ("manipulator", "default", ["controller.eta_step=exact"]),
+    ("manipulator", "default", ["controller.eta_leak=5"]),
+    ("manipulator", "default", ["controller.eta_emod=5"]),
+    ("manipulator", "default", ["controller.eta_max=0.3"]),
+    ("manipulator", "default", ["controller.eta_deadzone=0.5"]),
+    ("manipulator", "theorem1", ["controller.tau_n_max=0.02", "controller.eta_step=exact",
+                                 "controller.eta_leak=1", "controller.eta_max=0.45"]),
+    ("vibro-cart", "default", ["controller.tau_n_max=0.5", "controller.eta_step=exact"]),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]
 
@@ -59,3 +69,17 @@ def test_layout_matches_kernel_columns():
     cfg = get_preset("manipulator")
     assert pack_gains(cfg.controller, dt=1e-3, plant="manipulator", tau_max=1.0, disturbance=True,
                       state_max=1.0).shape == (N_GAINS,)
+
+
+SWITCHES = [["controller.tau_n_max=0.02"], ["controller.eta_step=exact"], ["controller.eta_leak=5"],
+            ["controller.eta_emod=5"], ["controller.eta_max=0.3"], ["controller.eta_deadzone=0.5"]]
+
+
+@pytest.mark.parametrize("extra", SWITCHES)
+def test_each_switch_acts_in_the_fast_cases(extra):
+    """The switch cases above are not vacuous: each changes tau_n or eta within 0.4 s."""
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4"])
+    a, b = simulate(cfg), simulate(apply_overrides(cfg, extra))
+    ch = [not np.array_equal(a.topics[tp][k], b.topics[tp][k])
+          for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))]
+    assert any(ch)

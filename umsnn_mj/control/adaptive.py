@@ -39,6 +39,22 @@ Choices the paper leaves open (each a ControllerConfig field, defaults documente
     ball after each step;
   * W_N, alpha_hat(0), eta(0), the RBF layout are not given (see ControllerConfig).
 States are integrated with explicit Euler at the control period.
+
+Deviations from the printed law for long runs (issue 9), each a switch, all off by default
+(off = the law above, bit for bit). The printed law diverges at 340 s on the default arm: q2
+follows its zero dynamics away from q2d, |delta_n| grows, and (a) the Euler step of the
+finite-time law 40d overshoots eta = 0 every step, a 2-cycle of amplitude
+(K3 dt delta_n^2 / 2)^(5/4); (b) the boundary-layer gain of tau_n,
+|delta_n| (|eta| + K2) / sign_eps, passes the sampled loop's limit (about 2 M_eff / dt).
+  * ``tau_n_max`` > 0, saturation of tau_n (40b'):
+        tau_n = -sgn(delta_c) min(|delta_n| (|eta| + K2), tau_n_max)
+  * ``eta_step = "exact"``: 40d integrated exactly over a step with its bracket b held:
+        d|eta|^(1-p)/dt = (1-p) b, p = 1/(2n+1), so |eta|+ = max(0, |eta|^(1-p) + (1-p) b dt)^(1/(1-p)),
+        sign(eta) kept (eta = 0 is reached in finite time and stays, as in continuous time);
+  * ``eta_leak`` = sigma > 0, sigma-modification:  eta_dot = (40d) - sigma eta;
+  * ``eta_emod`` = sigma_e > 0, e-modification:    eta_dot = (40d) - sigma_e |delta_n| eta;
+  * ``eta_max`` > 0, projection onto |eta| <= eta_max (a clip after each step);
+  * ``eta_deadzone`` = d > 0, dead zone:           eta_dot = 0 while |delta_n| <= d.
 """
 
 from __future__ import annotations
@@ -89,6 +105,13 @@ class ControllerConfig:
     use_eta: bool = True  # False: eta frozen at eta(0)
     use_xi: bool = True  # False: xi = 0 (Case 1 of the proof)
     use_zeta: bool = True  # Theorem 1 only: False drops delta_n zeta from 25d
+    # robustness switches (module docstring; 0 / "euler" = the printed law)
+    tau_n_max: float = 0.0  # N m, > 0: tau_n = -sgn(delta_c) min(|delta_n|(|eta| + K2), tau_n_max)
+    eta_step: Literal["euler", "exact"] = "euler"  # "exact": 40d's fractional power integrated exactly
+    eta_leak: float = 0.0  # 1/s, sigma-modification: eta_dot = (40d) - eta_leak eta
+    eta_emod: float = 0.0  # s/rad, e-modification: eta_dot = (40d) - eta_emod |delta_n| eta
+    eta_max: float = 0.0  # > 0: |eta| <= eta_max (clip after each step)
+    eta_deadzone: float = 0.0  # rad/s, > 0: eta_dot = 0 while |delta_n| <= eta_deadzone
 
     def __post_init__(self) -> None:
         if self.theorem not in (1, 2):
@@ -100,7 +123,8 @@ class ControllerConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"controller.{name} = {v!r}: must be a finite number > 0")
-        for name in ("Gamma_p", "beta_m", "beta", "mu_decay", "kappa0", "rbf_span"):
+        for name in ("Gamma_p", "beta_m", "beta", "mu_decay", "kappa0", "rbf_span", "tau_n_max",
+                     "eta_leak", "eta_emod", "eta_max", "eta_deadzone"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigError(f"controller.{name} = {v!r}: must be a finite number >= 0")
@@ -114,6 +138,8 @@ class ControllerConfig:
             raise ConfigError(f"controller.sign = {self.sign!r}: allowed sgn, tanh")
         if self.projection not in ("proof", "printed", "off"):
             raise ConfigError(f"controller.projection = {self.projection!r}: allowed proof, printed, off")
+        if self.eta_step not in ("euler", "exact"):
+            raise ConfigError(f"controller.eta_step = {self.eta_step!r}: allowed euler, exact")
         if self.alpha_hat0 not in ("zero", "nominal"):
             raise ConfigError(f"controller.alpha_hat0 = {self.alpha_hat0!r}: allowed zero, nominal")
         if self.regressor_sign not in (1, -1):
@@ -208,11 +234,15 @@ class AdaptiveNNController:
         return float(c.beta_m * np.tanh(c.n * c.eta_r * c.beta_m * delta_c / c.rho))
 
     def tau_n(self, delta_c: float, delta_n: float) -> float:
-        """Eq (40b): -sgn(delta_c)|delta_n||eta| - K2 sgn(delta_c)|delta_n|."""
-        if not self.cfg.use_tau_n:
+        """Eq (40b): -sgn(delta_c)|delta_n||eta| - K2 sgn(delta_c)|delta_n|; with tau_n_max > 0
+        the magnitude is saturated: -sgn(delta_c) min(|delta_n|(|eta| + K2), tau_n_max)."""
+        c = self.cfg
+        if not c.use_tau_n:
             return 0.0
         s = self.sgn(delta_c)
-        return -s * abs(delta_n) * abs(self.state.eta) - self.cfg.K2 * s * abs(delta_n)
+        if c.tau_n_max > 0.0:
+            return -s * min(abs(delta_n) * (abs(self.state.eta) + c.K2), c.tau_n_max)
+        return -s * abs(delta_n) * abs(self.state.eta) - c.K2 * s * abs(delta_n)
 
     def mu(self, t: float) -> float:
         """mu(t) with finite integral (Theorem 1, eqs 25e, 25f)."""
@@ -222,15 +252,55 @@ class AdaptiveNNController:
         """Eq (25e): zeta = -delta_n kappa / (|delta_n| + mu)."""
         return -delta_n * self.state.kappa / (abs(delta_n) + self.mu(t))
 
-    def eta_dot(self, delta_n: float, chi_hat: float, t: float) -> float:
-        """Eq (40d) (Theorem 2) or (25d) (Theorem 1, with delta_n zeta)."""
+    def eta_bracket(self, delta_n: float, chi_hat: float, t: float) -> float:
+        """The bracket of eq (40d), or of (25d) with delta_n zeta (Theorem 1)."""
         c = self.cfg
-        if not c.use_eta:
-            return 0.0
         bracket = -c.K3 * delta_n**2 - abs(delta_n) * chi_hat
         if c.theorem == 1 and c.use_zeta:
             bracket += delta_n * self.zeta(delta_n, t)
-        return odd_root(self.state.eta, c.n) * bracket
+        return bracket
+
+    def eta_frozen(self, delta_n: float) -> bool:
+        """eta does not move: use_eta off, or inside the dead zone |delta_n| <= eta_deadzone."""
+        c = self.cfg
+        return not c.use_eta or (c.eta_deadzone > 0.0 and abs(delta_n) <= c.eta_deadzone)
+
+    def eta_leakage(self, delta_n: float) -> float:
+        """-eta_leak eta - eta_emod |delta_n| eta (sigma- and e-modification; 0 when off)."""
+        c = self.cfg
+        return -c.eta_leak * self.state.eta - c.eta_emod * abs(delta_n) * self.state.eta
+
+    def eta_dot(self, delta_n: float, chi_hat: float, t: float) -> float:
+        """Eq (40d) (Theorem 2) or (25d) (Theorem 1, with delta_n zeta), plus the leakage
+        terms when switched on."""
+        c = self.cfg
+        if self.eta_frozen(delta_n):
+            return 0.0
+        d = odd_root(self.state.eta, c.n) * self.eta_bracket(delta_n, chi_hat, t)
+        if c.eta_leak > 0.0 or c.eta_emod > 0.0:
+            d += self.eta_leakage(delta_n)
+        return d
+
+    def eta_next(self, delta_n: float, chi_hat: float, t: float) -> float:
+        """eta after one control period: Euler on eta_dot, or (eta_step="exact") the fractional
+        part of 40d integrated exactly with the bracket b held over the step,
+        |eta|+ = max(0, |eta|^(1-p) + (1-p) b dt)^(1/(1-p)), p = 1/(2n+1), the leakage terms by
+        Euler; then the clip to |eta| <= eta_max when on."""
+        c = self.cfg
+        eta = self.state.eta
+        if self.eta_frozen(delta_n):
+            new = eta
+        elif c.eta_step == "exact":
+            p = 1.0 / (2 * c.n + 1)
+            m = abs(eta) ** (1.0 - p) + (1.0 - p) * self.eta_bracket(delta_n, chi_hat, t) * self.dt
+            new = float(np.sign(eta)) * max(m, 0.0) ** (1.0 / (1.0 - p))
+            if c.eta_leak > 0.0 or c.eta_emod > 0.0:
+                new += self.dt * self.eta_leakage(delta_n)
+        else:
+            new = eta + self.dt * self.eta_dot(delta_n, chi_hat, t)
+        if c.eta_max > 0.0:
+            new = min(max(new, -c.eta_max), c.eta_max)
+        return new
 
     def kappa_dot(self, delta_n: float, t: float) -> float:
         """Eq (25f)."""
@@ -282,11 +352,11 @@ class AdaptiveNNController:
             chi_hat = 0.0
         # state derivatives at the current state, then one Euler step
         d_alpha = self.alpha_hat_dot(Y, delta_c)
-        d_eta = self.eta_dot(delta_n, chi_hat, t)
+        eta_new = self.eta_next(delta_n, chi_hat, t)
         d_kappa = self.kappa_dot(delta_n, t) if c.theorem == 1 else 0.0
         d_W = self.W_hat_dot(phi, delta_n) if c.use_nn else None
         st.alpha_hat = st.alpha_hat + self.dt * d_alpha
-        st.eta = st.eta + self.dt * d_eta
+        st.eta = eta_new
         st.kappa = st.kappa + self.dt * d_kappa
         if d_W is not None:
             W = st.W_hat + self.dt * d_W

@@ -23,8 +23,9 @@ from umsnn_mj.control.adaptive import ControllerConfig
 (G_THEOREM, G_LC, G_LN, G_K1, G_K2, G_K3, G_GAMMA_P, G_GAMMA, G_BETA_M, G_RHO, G_ETA_R,
  G_UPSILON, G_BETA, G_N, G_TANH, G_EPS, G_MU0, G_MU_DECAY, G_WN, G_PROJ, G_WIDTH, G_YSIGN,
  G_GMODEL, G_USE_ALPHA, G_USE_NN, G_USE_TAU_N, G_USE_ETA, G_USE_XI, G_USE_ZETA, G_DT, G_PLANT,
- G_TAU_MAX, G_DIST, G_STATE_MAX) = range(34)
-N_GAINS = 34
+ G_TAU_MAX, G_DIST, G_STATE_MAX, G_TAU_N_MAX, G_ETA_EXACT, G_ETA_LEAK, G_ETA_EMOD, G_ETA_MAX,
+ G_ETA_DZ) = range(40)
+N_GAINS = 40
 PROJ = {"off": 0, "proof": 1, "printed": 2}
 
 # status codes returned by control_step
@@ -47,6 +48,8 @@ def pack_gains(c: ControllerConfig, *, dt: float, plant: str, tau_max: float, di
     g[G_USE_ETA], g[G_USE_XI], g[G_USE_ZETA] = c.use_eta, c.use_xi, c.use_zeta
     g[G_DT], g[G_PLANT], g[G_TAU_MAX], g[G_DIST] = dt, (0 if plant == "manipulator" else 1), tau_max, disturbance
     g[G_STATE_MAX] = state_max
+    g[G_TAU_N_MAX], g[G_ETA_EXACT] = c.tau_n_max, (1.0 if c.eta_step == "exact" else 0.0)
+    g[G_ETA_LEAK], g[G_ETA_EMOD], g[G_ETA_MAX], g[G_ETA_DZ] = c.eta_leak, c.eta_emod, c.eta_max, c.eta_deadzone
     return g
 
 
@@ -168,7 +171,10 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     tau_n = 0.0
     if g[G_USE_TAU_N] > 0.5:
         s = _sgn(dc, g)
-        tau_n = -s * abs(dn) * abs(eta) - g[G_K2] * s * abs(dn)
+        if g[G_TAU_N_MAX] > 0.0:  # saturated magnitude (adaptive.tau_n)
+            tau_n = -s * min(abs(dn) * (abs(eta) + g[G_K2]), g[G_TAU_N_MAX])
+        else:
+            tau_n = -s * abs(dn) * abs(eta) - g[G_K2] * s * abs(dn)
     tau = tau_c + tau_n
     chi_hat = 0.0
     phi = np.zeros(nk)
@@ -185,12 +191,27 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     theorem = int(g[G_THEOREM])
     mu = g[G_MU0] * np.exp(-g[G_MU_DECAY] * t)
     # derivatives at the current state
-    d_eta = 0.0
-    if g[G_USE_ETA] > 0.5:  # 40d / 25d
+    eta_new = eta  # 40d / 25d, and the eta switches (adaptive.eta_next)
+    frozen = g[G_USE_ETA] < 0.5 or (g[G_ETA_DZ] > 0.0 and abs(dn) <= g[G_ETA_DZ])
+    if not frozen:
         bracket = -g[G_K3] * dn * dn - abs(dn) * chi_hat
         if theorem == 1 and g[G_USE_ZETA] > 0.5:
             bracket += dn * (-dn * kappa / (abs(dn) + mu))
-        d_eta = np.sign(eta) * abs(eta) ** (1.0 / (2.0 * g[G_N] + 1.0)) * bracket
+        leaky = g[G_ETA_LEAK] > 0.0 or g[G_ETA_EMOD] > 0.0
+        leak = -g[G_ETA_LEAK] * eta - g[G_ETA_EMOD] * abs(dn) * eta
+        pw = 1.0 / (2.0 * g[G_N] + 1.0)
+        if g[G_ETA_EXACT] > 0.5:
+            m = abs(eta) ** (1.0 - pw) + (1.0 - pw) * bracket * g[G_DT]
+            eta_new = np.sign(eta) * max(m, 0.0) ** (1.0 / (1.0 - pw))
+            if leaky:
+                eta_new += g[G_DT] * leak
+        else:
+            d_eta = np.sign(eta) * abs(eta) ** pw * bracket
+            if leaky:
+                d_eta += leak
+            eta_new = eta + g[G_DT] * d_eta
+    if g[G_ETA_MAX] > 0.0:
+        eta_new = min(max(eta_new, -g[G_ETA_MAX]), g[G_ETA_MAX])
     d_kappa = dn * dn / (abs(dn) + mu) if theorem == 1 else 0.0  # 25f
     dt = g[G_DT]
     if g[G_USE_ALPHA] > 0.5:  # 25c / 34
@@ -223,7 +244,7 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
             sc = np.sqrt(g[G_WN] / nrm2)
             for j in range(nk):
                 W[j] *= sc
-    st[0] = eta + dt * d_eta
+    st[0] = eta_new
     st[1] = kappa + dt * d_kappa
     # disturbance (the runner's part): tau_d on the left of eq 50/52 -> qfrc_applied = -tau_d
     td0 = 0.0
