@@ -58,12 +58,16 @@ class ManipulatorReferenceConfig:
     ramp: float = 3.0  # s, blend from q1(0) into the printed q1d; 0 = as printed
     q2d_friction: bool = True  # eq 51 as printed includes F_n
     q2d_disturbance: bool = True  # eq 51 as printed includes tau_dn
+    q2d0_offset: float = 0.0  # rad, q2d(0) = q2(0) - q2d0_offset: with q0 = (q1(0), q2d(0) + eps)
+    #                          and q2d0_offset = eps the plant starts eps off the same q2d(t)
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "omega", "ramp"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigError(f"reference.{name} = {v!r}: must be a finite number >= 0")
+        if not np.isfinite(self.q2d0_offset):
+            raise ConfigError(f"reference.q2d0_offset = {self.q2d0_offset!r}: must be finite")
 
 
 def _q1d_printed(t, c: ManipulatorReferenceConfig):
@@ -83,20 +87,22 @@ def _q1d(t, q1_0, c: ManipulatorReferenceConfig):
 
 def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
                           nominal: arm.ManipulatorParams) -> Reference:
-    """q1d as printed (optionally ramped in), q2d from eq (51) by RK4 on the grid ``t``."""
+    """q1d as printed (optionally ramped in), q2d from eq (51) by RK4 on the grid ``t``,
+    from q2d(0) = q2(0) - ``c.q2d0_offset``, q2d_dot(0) = 0."""
     n = len(t)
     q1, dq1, ddq1 = _q1d(t, q0[0], c)
     q2 = np.empty(n)
     dq2 = np.empty(n)
     ddq2 = np.empty(n)
-    q2[0], dq2[0] = q0[1], 0.0
+    q2d0 = float(q0[1]) - c.q2d0_offset
+    q2[0], dq2[0] = q2d0, 0.0
     h = np.diff(t)
     m1, dm1, ddm1 = _q1d(t[:-1] + 0.5 * h, q0[0], c)  # q1d at the RK4 mid-stages
     acc = arm.passive_reference_accel
     kw = dict(with_friction=c.q2d_friction, with_disturbance=c.q2d_disturbance)
     q1l, dq1l, ddq1l, tl = q1.tolist(), dq1.tolist(), ddq1.tolist(), t.tolist()
     m1l, dm1l, ddm1l, hl = m1.tolist(), dm1.tolist(), ddm1.tolist(), h.tolist()
-    x, v = float(q0[1]), 0.0
+    x, v = q2d0, 0.0
     for i in range(n - 1):
         hh, tt = hl[i], tl[i]
         tm = tt + 0.5 * hh
@@ -124,12 +130,15 @@ class CartReferenceConfig:
     slow: float = 2.2  # s, slow stroke (friction holds the cart)
     fast: float = 0.5  # s, fast return (friction breaks, the cart slides forward)
     x_d_disturbance: bool = False  # include tau_dn in the x_d integration
+    x_d0_offset: float = 0.0  # m, x_d(0) = x(0) - x_d0_offset (a perturbation of the cart's start)
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "slow", "fast"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"reference.{name} = {v!r}: must be a finite number > 0")
+        if not np.isfinite(self.x_d0_offset):
+            raise ConfigError(f"reference.x_d0_offset = {self.x_d0_offset!r}: must be finite")
 
 
 def theta_reference(t: np.ndarray, theta0: float, c: CartReferenceConfig):
@@ -206,6 +215,7 @@ def stick_slip_cart(t, th, dth, ddth, p: cart.VibroCartParams, *, x0=0.0, v0=0.0
 def cart_reference(t: np.ndarray, q0, c: CartReferenceConfig, nominal: cart.VibroCartParams) -> Reference:
     """theta_d designed here; x_d from the cart row with the nominal model."""
     th, dth, ddth = theta_reference(t, q0[0], c)
-    x, v, a = stick_slip_cart(t, th, dth, ddth, nominal, x0=q0[1], disturbance=c.x_d_disturbance)
+    x, v, a = stick_slip_cart(t, th, dth, ddth, nominal, x0=q0[1] - c.x_d0_offset,
+                              disturbance=c.x_d_disturbance)
     return Reference(t=t, q_d=np.column_stack((th, x)), qdot_d=np.column_stack((dth, v)),
                      qddot_d=np.column_stack((ddth, a)))

@@ -1,0 +1,466 @@
+"""Long horizons (issue 9): how far q2 departs from q2d, how fast, and when the torque leaves 60 N m.
+
+The passive link of the arm obeys the passive row of eq (50) whatever the law does. Along
+q1 = q1d that row is the zero dynamics, and q2d (eq 51) is one of its solutions, started at
+q2d(0). A perturbation eps of the initial condition, q2(0) = q2d(0) + eps, is set here with
+``reference.q2d0_offset = eps`` (the plant keeps q0, the reference starts eps below it), so
+one key moves it and a sweep spec can grid over it. Three measurements:
+
+* :func:`zero_dynamics_separation`: eq 51 alone (no MuJoCo, no law), RK4 on the control grid
+  exactly as :func:`umsnn_mj.sim.reference.manipulator_reference` integrates it, from q2d(0)
+  and from q2d(0) + eps: |q2d(eps) - q2d(0)| against t, the tangent growth along the reference;
+* :func:`lyapunov_benettin`: the same equation, the separation renormalised to d0 every
+  ``renorm`` seconds (Benettin's method): the largest Lyapunov exponent along the reference as
+  the mean log growth per second, with the standard error over blocks;
+* :func:`run_case` / :func:`run_cases`: the closed loop in MuJoCo (the runner's fast path),
+  reduced to one row per second (max |q2 - q2d|, max |tau|, ...) and a few scalars, among them
+  the first t with |tau| > 60 N m.
+
+* :func:`steering_evidence`: whether the law steers q2 at all (see there).
+
+``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,figure} --out DIR``
+writes ``.npz``/``.json`` files to DIR and the figures from them (commands in FINDINGS.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from umsnn_mj.sim.config import RunConfig, apply_overrides
+from umsnn_mj.sim.reference import _q1d
+
+TAU_LIMIT = 60.0  # N m, the torque bound of issue 9 (the paper's Fig. 5 shows [-20, 50])
+
+
+# --- eq 51 alone, compiled, many initial conditions at once --------------------------------
+
+@numba.njit(cache=True)
+def _accel(q1, dq1, ddq1, x, v, t, pp):
+    """passive_reference_accel with pp = (a2, a3, m2 lc2 g, fv2, c2, a2_dist, w_dist, fric, dist)."""
+    rest = (pp[0] * math.cos(x) + pp[1]) * ddq1 + pp[0] * math.sin(x) * dq1 * dq1 + pp[2] * math.cos(q1 + x)
+    if pp[7] > 0.5:
+        rest += pp[3] * v + pp[4] * (v > 0) - pp[4] * (v < 0)
+    if pp[8] > 0.5:
+        rest += pp[5] * math.sin(pp[6] * t)
+    return -rest / pp[1]
+
+
+@numba.njit(cache=True)
+def _rk4(k0, k1, dt, X, V, drive, mid, pp):
+    """RK4 steps k0 .. k1-1 of every (X[j], V[j]) in place; drive[k] = q1d, q1d', q1d'' at k dt,
+    mid[k] at the step's midpoint (the stages of manipulator_reference)."""
+    for k in range(k0, k1):
+        t, t1 = k * dt, (k + 1) * dt
+        h = t1 - t
+        tm = t + 0.5 * h
+        for j in range(X.shape[0]):
+            x, v = X[j], V[j]
+            k1x, k1v = v, _accel(drive[k, 0], drive[k, 1], drive[k, 2], x, v, t, pp)
+            k2x = v + 0.5 * h * k1v
+            k2v = _accel(mid[k, 0], mid[k, 1], mid[k, 2], x + 0.5 * h * k1x, v + 0.5 * h * k1v, tm, pp)
+            k3x = v + 0.5 * h * k2v
+            k3v = _accel(mid[k, 0], mid[k, 1], mid[k, 2], x + 0.5 * h * k2x, v + 0.5 * h * k2v, tm, pp)
+            k4x = v + h * k3v
+            k4v = _accel(drive[k + 1, 0], drive[k + 1, 1], drive[k + 1, 2], x + h * k3x, v + h * k3v,
+                         t + h, pp)
+            X[j] = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+            V[j] = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+
+class ZeroDynamics:
+    """RK4 of eq 51 along q1d on the grid t = k dt, for many (q2, q2dot) at once, compiled; the
+    stages are those of manipulator_reference, so one trajectory equals its q2d (tested)."""
+
+    def __init__(self, cfg: RunConfig, dt: float, duration: float):
+        p, c = cfg.params, cfg.reference
+        self.dt, self.n = float(dt), int(round(duration / dt))
+        t = np.arange(self.n + 1) * self.dt
+        self.drive = np.ascontiguousarray(np.column_stack(_q1d(t, cfg.q0[0], c)))
+        h = np.diff(t)
+        self.mid = np.ascontiguousarray(np.column_stack(_q1d(t[:-1] + 0.5 * h, cfg.q0[0], c)))
+        self.pp = np.array([p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2,
+                            p.c2, p.a2, p.dist_freq, float(c.q2d_friction), float(c.q2d_disturbance)])
+
+    def advance(self, k0: int, k1: int, X, V) -> None:
+        _rk4(k0, k1, self.dt, X, V, self.drive, self.mid, self.pp)
+
+
+def zero_dynamics_separation(cfg: RunConfig, eps, *, duration: float, dt: float, every: float = 1.0):
+    """|q2d(eps) - q2d(0)| of eq 51 from q2d(0) + eps (q2d_dot(0) = 0), sampled every ``every`` s.
+    Returns (t (m,), sep (m, len(eps)), q2d of the unperturbed solution (m,))."""
+    eps = np.asarray(eps, dtype=float)
+    zd = ZeroDynamics(cfg, dt, duration)
+    x0 = float(cfg.q0[1]) - cfg.reference.q2d0_offset
+    X = x0 + np.concatenate(([0.0], eps))
+    V = np.zeros_like(X)
+    m = int(round(every / dt))
+    ts, seps, base = [0.0], [np.abs(X[1:] - X[0])], [X[0]]
+    for k in range(0, zd.n - m + 1, m):
+        zd.advance(k, k + m, X, V)
+        ts.append((k + m) * dt)
+        seps.append(np.abs(X[1:] - X[0]))
+        base.append(X[0])
+    return np.array(ts), np.array(seps), np.array(base)
+
+
+def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float = 1e-8,
+                      renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
+                      block: float = 100.0) -> dict:
+    """Largest Lyapunov exponent of eq 51 along the reference by Benettin's method: ``n_dirs``
+    companions at distance d0 (random directions in (q2, q2_dot), from ``seed``), each
+    renormalised to d0 every ``renorm`` s; lambda = sum log(d/d0) / time after ``t_skip``.
+    Returns lambda per companion, the mean, and the standard error over ``block``-second blocks
+    (of the companions' mean)."""
+    rng = np.random.default_rng(seed)
+    zd = ZeroDynamics(cfg, dt, duration)
+    ang = rng.uniform(0, 2 * np.pi, n_dirs)
+    ux, uv = np.cos(ang), np.sin(ang)
+    x = float(cfg.q0[1]) - cfg.reference.q2d0_offset
+    v = 0.0
+    X = np.concatenate(([x], x + d0 * ux))
+    V = np.concatenate(([v], v + d0 * uv))
+    m = int(round(renorm / dt))
+    logs, times = [], []
+    for k in range(0, zd.n - m + 1, m):
+        zd.advance(k, k + m, X, V)
+        dx, dv = X[1:] - X[0], V[1:] - V[0]
+        d = np.hypot(dx, dv)
+        logs.append(np.log(d / d0))
+        times.append((k + m) * dt)
+        X[1:] = X[0] + d0 * dx / d
+        V[1:] = V[0] + d0 * dv / d
+    logs, times = np.array(logs), np.array(times)
+    keep = times > t_skip
+    L, T = logs[keep], keep.sum() * renorm
+    lam = L.sum(axis=0) / T
+    per_block = int(round(block / renorm))
+    nb = len(L) // per_block
+    blocks = L[: nb * per_block].mean(axis=1).reshape(nb, per_block).sum(axis=1) / block
+    return {"lambda_per_direction": lam.tolist(), "lambda": float(lam.mean()),
+            "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
+            "n_blocks": int(nb), "block_s": block, "duration": duration, "dt": dt, "d0": d0,
+            "renorm": renorm, "t_skip": t_skip, "log_growth_per_s": (L.mean(axis=1) / renorm).tolist(),
+            "times": times[keep].tolist()}
+
+
+def fit_growth(t, d, *, t_lo: float, d_hi: float, d_lo: float = 0.0):
+    """Least-squares slope of log d against t over t >= t_lo, d_lo < d, up to the first sample
+    with d >= d_hi (the saturation). Returns (slope 1/s, its standard error, t_start, t_end) or
+    None when fewer than 10 samples fit."""
+    t, d = np.asarray(t), np.asarray(d)
+    i0 = np.searchsorted(t, t_lo)
+    over = np.nonzero(d[i0:] >= d_hi)[0]
+    i1 = i0 + over[0] if len(over) else len(t)
+    tt, dd = t[i0:i1], d[i0:i1]
+    ok = dd > d_lo
+    tt, dd = tt[ok], dd[ok]
+    if len(tt) < 10:
+        return None
+    A = np.column_stack((tt, np.ones_like(tt)))
+    y = np.log(dd)
+    coef, res, *_ = np.linalg.lstsq(A, y, rcond=None)
+    r = y - A @ coef
+    s2 = (r @ r) / (len(tt) - 2)
+    se = float(np.sqrt(s2 * np.linalg.inv(A.T @ A)[0, 0]))
+    return float(coef[0]), se, float(tt[0]), float(tt[-1])
+
+
+def zero_dynamics_along(t, q1, q1dot, q1ddot, x0: float, cfg: RunConfig) -> np.ndarray:
+    """q2 from eq 51 driven by a given q1(t) (e.g. the one MuJoCo measured) instead of q1d:
+    the same RK4, the drive at each step's midpoint taken as the mean of its ends."""
+    zd = ZeroDynamics(cfg, float(t[1] - t[0]), float(t[1] - t[0]))
+    zd.n = len(t) - 1
+    zd.drive = np.ascontiguousarray(np.column_stack((q1, q1dot, q1ddot)))
+    zd.mid = np.ascontiguousarray(0.5 * (zd.drive[:-1] + zd.drive[1:]))
+    X, V = np.array([float(x0)]), np.array([0.0])
+    out = np.empty(len(t))
+    out[0] = x0
+    for k in range(zd.n):
+        zd.advance(k, k + 1, X, V)
+        out[k + 1] = X[0]
+    return out
+
+
+def steering_evidence(*, duration: float = 250.0, times=(10, 50, 100, 150, 200, 249)) -> dict:
+    """Does the law steer q2? Measured on the default arm before its torque leaves 60 N m:
+    (a) the run without the law's non-collocated terms (tau_n, eta, NN off) against the full law;
+    (b) the identity tau_n = -tanh(delta_c / eps) |delta_n| (|eta| + K2): delta_n enters only as
+    |delta_n|; (c) the correlation of the q1 error with the q2 error (t > 10 s); (d) q2 from eq 51
+    driven by the q1 that MuJoCo measured (q1ddot by central differences) against MuJoCo's q2
+    and q2d."""
+    from umsnn_mj.sim.presets import get_preset
+    from umsnn_mj.sim.runner import simulate
+
+    base = apply_overrides(get_preset("manipulator"), [f"sim.duration={duration}"])
+    off = ["controller.use_tau_n=false", "controller.use_eta=false", "controller.use_nn=false"]
+    full, bare = simulate(base), simulate(apply_overrides(base, off))
+    t = full.t
+    dt = float(t[1] - t[0])
+
+    def win(a, x):
+        return float(np.abs(x[(t > a - 1) & (t < a)]).max())
+
+    out: dict = {"duration": duration, "times": list(times)}
+    for name, r in (("full", full), ("no_noncollocated", bare)):
+        e = r.topics["/errors"]["q_tilde"]
+        out[name] = {"max_q2err_in_second_before": [win(a, e[:, 1]) for a in times],
+                     "rms_q1_after_10s": float(np.sqrt(np.mean(e[t > 10, 0] ** 2)))}
+    dq = np.abs(full.topics["/state"]["q"][:, 1] - bare.topics["/state"]["q"][:, 1])
+    out["max_abs_q2_full_minus_bare_up_to"] = [float(dq[t <= a].max()) for a in times]
+    c = full.config.controller
+    dn, dc = full.topics["/errors"]["delta"][:, 1], full.topics["/errors"]["delta"][:, 0]
+    eta = full.topics["/adaptation"]["eta"]
+    eta_used = np.concatenate(([c.eta0], eta[:-1]))
+    pred = -np.tanh(dc / c.sign_eps) * np.abs(dn) * (np.abs(eta_used) + c.K2)
+    out["max_abs_tau_n_minus_identity"] = float(np.abs(pred - full.topics["/control"]["tau_n"]).max())
+    e = full.topics["/errors"]["q_tilde"]
+    m = t > 10
+    out["corr_q1err_q2err"] = float(np.corrcoef(e[m, 0], e[m, 1])[0, 1])
+    q, qd = full.topics["/state"]["q"], full.topics["/state"]["qdot"]
+    q2_51 = zero_dynamics_along(t, q[:, 0], qd[:, 0], np.gradient(qd[:, 0], dt), q[0, 1], base)
+    q2d = full.topics["/reference"]["q_d"][:, 1]
+    idx = [int(round(a / dt)) for a in times]
+    out["eq51_along_measured_q1"] = {
+        "abs_q2_mujoco_minus_eq51": [float(abs(q[i, 1] - q2_51[i])) for i in idx],
+        "abs_q2_mujoco_minus_q2d": [float(abs(q[i, 1] - q2d[i])) for i in idx],
+        "abs_eq51_minus_q2d": [float(abs(q2_51[i] - q2d[i])) for i in idx]}
+    return out
+
+
+# --- the closed loop, reduced to one row per second ----------------------------------------------
+
+def perturbed(cfg: RunConfig, eps: float, where: str = "reference") -> RunConfig:
+    """The same run with q2(0) = q2d(0) + eps (x(0) = x_d(0) + eps for the cart).
+
+    where="reference": the plant keeps q0, the reference starts eps below it (one key,
+    ``reference.q2d0_offset``); where="plant": the plant starts eps above q0 and the reference
+    keeps its start, so every eps has the same q2d(t) and the runs' q2 can be compared."""
+    arm = cfg.plant == "manipulator"
+    key = "reference.q2d0_offset" if arm else "reference.x_d0_offset"
+    if where == "reference":
+        return apply_overrides(cfg, {key: eps})
+    if where != "plant":
+        raise ValueError(f"where = {where!r}: reference or plant")
+    q0 = (cfg.q0[0], cfg.q0[1] + eps)
+    return apply_overrides(cfg, {key: eps, "q0": ",".join(repr(float(x)) for x in q0)})
+
+
+def reduce_rollout(r, *, every: float = 1.0, settle: float = 10.0, tau_limit: float = TAU_LIMIT) -> dict:
+    """Per-``every``-second maxima and the run's scalars (errors are q - q_d, index 1 passive).
+    ``q2wrap_*``: q2 - q2d wrapped to (-pi, pi] (the same configuration of the link); ``sat_frac``:
+    the fraction of steps whose printed |tau_n| magnitude |delta_n|(|eta| + K2) exceeds
+    controller.tau_n_max (when that switch is on)."""
+    t = r.t
+    e = r.topics["/errors"]["q_tilde"]
+    tau = r.topics["/control"]["tau"]
+    tau_n = r.topics["/control"]["tau_n"]
+    eta = r.topics["/adaptation"]["eta"]
+    dn = r.topics["/errors"]["delta"][:, 1]
+    dt = float(t[1] - t[0])
+    m = int(round(every / dt))
+    nb = len(t) // m
+
+    def blockmax(a):
+        return np.abs(a[: nb * m]).reshape(nb, m).max(axis=1)
+
+    over = np.nonzero(np.abs(tau) > tau_limit)[0]
+    late = t > settle
+    finite = np.isfinite(tau)
+    wrapped = np.angle(np.exp(1j * e[:, 1]))
+    c = r.config.controller
+    sat = None
+    if c.tau_n_max > 0:
+        eta_used = np.concatenate(([c.eta0], eta[:-1]))  # tau_n uses eta before the step's update
+        sat = float(np.mean(np.abs(dn) * (np.abs(eta_used) + c.K2) > c.tau_n_max))
+    out = {
+        "diverged": bool(r.diverged), "reason": r.reason, "t_diverged": r.t_diverged,
+        "t_end": float(t[-1]), "dt": dt,
+        "t_tau_over": float(t[over[0]]) if len(over) else None,
+        "max_tau": float(np.abs(tau[finite]).max()),
+        "max_tau_n": float(np.abs(tau_n[np.isfinite(tau_n)]).max()),
+        "rms_q1": float(np.sqrt(np.mean(e[late, 0] ** 2))) if late.any() else None,
+        "max_q1": float(np.abs(e[late, 0]).max()) if late.any() else None,
+        "max_q2": float(np.abs(e[:, 1]).max()),
+        "eta_min": float(np.nanmin(eta)), "eta_max": float(np.nanmax(eta)),
+        "max_delta_n": float(np.abs(dn).max()),
+        "q2wrap_max": float(np.abs(wrapped).max()),
+        "q2wrap_frac_over_0.1": float(np.mean(np.abs(wrapped) > 0.1)),
+        "q2wrap_rms_late": float(np.sqrt(np.mean(wrapped[late] ** 2))) if late.any() else None,
+        "sat_frac": sat,
+    }
+    series = {"t": (np.arange(nb) + 1) * every, "q2err": blockmax(e[:, 1]), "q1err": blockmax(e[:, 0]),
+              "tau": blockmax(tau), "tau_n": blockmax(tau_n), "eta": blockmax(eta),
+              "delta_n": blockmax(dn), "q2": r.topics["/state"]["q"][m - 1: nb * m: m, 1],
+              "q2d": r.topics["/reference"]["q_d"][m - 1: nb * m: m, 1]}
+    return {"summary": out, "series": series}
+
+
+def run_case(case: dict) -> dict:
+    """One closed-loop run: ``case`` = {name, plant, preset, overrides (list), eps}."""
+    from umsnn_mj.sim.presets import get_preset
+    from umsnn_mj.sim.runner import simulate
+
+    cfg = perturbed(apply_overrides(get_preset(case["plant"], case["preset"]), case["overrides"]),
+                    case["eps"], case.get("where", "reference"))
+    t0 = time.perf_counter()
+    r = simulate(cfg)
+    red = reduce_rollout(r, every=case.get("every", 1.0), settle=case.get("settle", 10.0))
+    red["summary"]["wall_s"] = time.perf_counter() - t0
+    red["case"] = case
+    return red
+
+
+def run_cases(cases: list[dict], *, workers: int = 2, out: Path | None = None, tag: str = "") -> list[dict]:
+    """Cases on ``workers`` processes (spawn); with ``out``, one .npz + .json per case, and cases
+    whose files exist are read back instead of rerun."""
+    out = Path(out) if out else None
+    todo, results = [], [None] * len(cases)
+    for i, c in enumerate(cases):
+        f = out / f"{tag}{c['name']}.json" if out else None
+        if f is not None and f.exists():
+            results[i] = load_case(f)
+        else:
+            todo.append(i)
+    if todo:
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+            futs = {ex.submit(run_case, cases[i]): i for i in todo}
+            for fut in futs:
+                i = futs[fut]
+                res = fut.result()
+                results[i] = res
+                if out is not None:
+                    save_case(out / f"{tag}{cases[i]['name']}", res)
+                s = res["summary"]
+                print(f"{cases[i]['name']}: diverged={s['diverged']} t_end={s['t_end']:.1f} "
+                      f"t_tau>60={s['t_tau_over']} max|tau|={s['max_tau']:.3g} "
+                      f"rms_q1={s['rms_q1']:.3g} max|q2-q2d|={s['max_q2']:.3g} "
+                      f"wall={s['wall_s']:.0f}s", flush=True)
+    return results
+
+
+def save_case(stem: Path, res: dict) -> None:
+    """``stem``.npz (the per-second series) and ``stem``.json (summary and case); names may hold
+    dots (dt0.001), so the suffix is appended, never substituted."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(f"{stem}.npz", **res["series"])
+    Path(f"{stem}.json").write_text(json.dumps({"summary": res["summary"], "case": res["case"]}, indent=1))
+
+
+def load_case(path: Path) -> dict:
+    """A case saved by :func:`save_case`, from its .json path."""
+    path = Path(path)
+    d = json.loads(path.read_text())
+    with np.load(str(path)[: -len(".json")] + ".npz") as z:
+        d["series"] = {k: z[k] for k in z.files}
+    return d
+
+
+# --- command line ------------------------------------------------------------------------------
+
+EPS_DEPARTURE = (1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
+EPS_SIGNED = (0.0, 1e-9, -1e-9, 1e-7, -1e-7, 1e-5, -1e-5, 1e-3, -1e-3)
+
+
+def _eps_name(e: float) -> str:
+    return "0" if e == 0 else f"{e:+.0e}".replace("+", "p").replace("-", "m")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "cart", "steer", "figure"))
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--duration", type=float, default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", nargs="*", default=[], dest="overrides", help="extra overrides for every run")
+    a = ap.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    from umsnn_mj.sim.presets import get_preset
+
+    if a.what == "zero":
+        dur = a.duration or 3600.0
+        res = {}
+        for dt in (1e-3, 5e-4):
+            cfg = get_preset("manipulator", "default")
+            t, sep, base = zero_dynamics_separation(cfg, EPS_DEPARTURE, duration=dur, dt=dt)
+            np.savez_compressed(a.out / f"zero_sep_dt{dt:g}.npz", t=t, sep=sep, eps=np.array(EPS_DEPARTURE),
+                                q2d=base)
+            b = lyapunov_benettin(cfg, duration=dur, dt=dt)
+            res[f"{dt:g}"] = {k: v for k, v in b.items() if k not in ("log_growth_per_s", "times")}
+            np.savez_compressed(a.out / f"benettin_dt{dt:g}.npz", t=np.array(b["times"]),
+                                g=np.array(b["log_growth_per_s"]))
+            print(f"dt={dt:g}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s "
+                  f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
+                  flush=True)
+        (a.out / "benettin.json").write_text(json.dumps(res, indent=1))
+        return 0
+    if a.what == "departure":  # |q2 - q2d| for eps 1e-9..1e-3, two time steps, both placements
+        dur = a.duration or 600.0
+        cases = [dict(name=f"departure_dt{dt:g}_eps{_eps_name(e)}", plant="manipulator", preset="default",
+                      overrides=[f"sim.duration={dur}", f"sim.timestep={dt}", *a.overrides], eps=e)
+                 for dt in (1e-3, 5e-4) for e in (0.0, *EPS_DEPARTURE)]
+        cases += [dict(name=f"departure_plant_dt{dt:g}_eps{_eps_name(e)}", plant="manipulator",
+                       preset="default", overrides=[f"sim.duration={dur}", f"sim.timestep={dt}", *a.overrides],
+                       eps=e, where="plant")
+                  for dt in (1e-3, 5e-4) for e in EPS_DEPARTURE]
+        run_cases(cases, workers=a.workers, out=a.out)
+        return 0
+    if a.what == "torque":  # first |tau| > 60 per preset, 9 signed perturbations
+        dur = a.duration or 3600.0
+        cases = [dict(name=f"torque_{pre}_eps{_eps_name(e)}", plant="manipulator", preset=pre,
+                      overrides=[f"sim.duration={dur}", *a.overrides], eps=e)
+                 for pre in ("default", "theorem1") for e in EPS_SIGNED]
+        run_cases(cases, workers=a.workers, out=a.out)
+        return 0
+    if a.what == "candidates":
+        dur = a.duration or 3600.0
+        cases = [dict(name=f"cand_{name}_eps{_eps_name(e)}", plant="manipulator", preset="default",
+                      overrides=[f"sim.duration={dur}", *ov, *a.overrides], eps=e)
+                 for name, ov in CANDIDATES.items() for e in EPS_SIGNED]
+        run_cases(cases, workers=a.workers, out=a.out)
+        return 0
+    if a.what == "steer":
+        ev = steering_evidence(duration=a.duration or 250.0)
+        (a.out / "steer.json").write_text(json.dumps(ev, indent=1))
+        print(json.dumps(ev, indent=1))
+        return 0
+    if a.what == "cart":  # 10 cycles of the default stroke: 2.2 s lead-in + 10 x 2.7 s
+        dur = a.duration or 29.2
+        cases = [dict(name=f"cart_{where}_eps{_eps_name(e)}", plant="vibro-cart", preset="default",
+                      overrides=[f"sim.duration={dur}", *a.overrides], eps=e, where=where, every=0.1,
+                      settle=1.0)
+                 for e, where in ((0.0, "reference"), (1e-4, "plant"))]
+        run_cases(cases, workers=a.workers, out=a.out)
+        return 0
+    from umsnn_mj.studies.lyapunov_figures import make_figures, write_tables
+
+    make_figures(a.out)
+    print(write_tables(a.out))
+    return 0
+
+
+# Candidate deviations from the printed law (controller switches; adaptive.py docstring).
+CANDIDATES = {  # the printed law itself is the "torque" command's default preset runs
+    "tau_n_max10": ["controller.tau_n_max=10"],
+    "tau_n_max40": ["controller.tau_n_max=40"],
+    "tau_n_max10+eta_exact": ["controller.tau_n_max=10", "controller.eta_step=exact"],
+    "eta_exact": ["controller.eta_step=exact"],
+    "eta_leak1": ["controller.eta_leak=1"],
+    "eta_emod1": ["controller.eta_emod=1"],
+    "eta_max1": ["controller.eta_max=1"],
+    "eta_deadzone1": ["controller.eta_deadzone=1"],
+}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
