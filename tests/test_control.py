@@ -205,6 +205,30 @@ def test_eta_leakage_emod_clip_deadzone():
     assert base.eta_next(dn, chi, 0.0) == -32.0 + 1e-3 * d0
 
 
+def test_wrap_qn_takes_the_passive_angle_error_on_the_circle():
+    from umsnn_mj.control.adaptive import wrap_angle
+
+    assert wrap_angle(0.3) == pytest.approx(0.3)
+    assert wrap_angle(2 * np.pi + 0.3) == pytest.approx(0.3)
+    assert wrap_angle(-4 * np.pi - 0.3) == pytest.approx(-0.3)
+    assert wrap_angle(np.pi) == pytest.approx(-np.pi)  # [-pi, pi)
+    c = make(Lambda=(12.0, 30.0), wrap_qn=True)
+    q, qd = np.array([0.1, 7.0]), np.array([0.5, 1.0])
+    qt, qdt, rho, rhod, delta = c.filtered_errors(q, qd, np.zeros(2), np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(qt, [0.1, 7.0 - 2 * np.pi])
+    np.testing.assert_allclose(delta, [0.5 + 1.2, 1.0 + 30.0 * (7.0 - 2 * np.pi)])
+    assert make().filtered_errors(q, qd, np.zeros(2), np.zeros(2), np.zeros(2))[0][1] == 7.0
+
+
+def test_wrap_qn_only_for_the_arm():
+    from umsnn_mj.sim.config import apply_overrides
+    from umsnn_mj.sim.presets import get_preset
+
+    assert apply_overrides(get_preset("manipulator"), ["controller.wrap_qn=true"]).controller.wrap_qn
+    with pytest.raises(ConfigError, match="revolute"):
+        apply_overrides(get_preset("vibro-cart"), ["controller.wrap_qn=true"])
+
+
 @pytest.mark.parametrize("kw", [dict(tau_n_max=-1.0), dict(eta_leak=float("nan")), dict(eta_emod=-1.0),
                                 dict(eta_max=-1.0), dict(eta_deadzone=-0.1), dict(eta_step="rk4")])
 def test_bad_switch_values(kw):

@@ -30,6 +30,8 @@ CASES = [
     ("manipulator", "theorem1", ["controller.tau_n_max=0.02", "controller.eta_step=exact",
                                  "controller.eta_leak=1", "controller.eta_max=0.45"]),
     ("vibro-cart", "default", ["controller.tau_n_max=0.5", "controller.eta_step=exact"]),
+    ("manipulator", "default", ["controller.wrap_qn=true", "reference.q2d0_offset=3.5",
+                                "controller.tau_n_max=1"]),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]
 
@@ -72,14 +74,16 @@ def test_layout_matches_kernel_columns():
 
 
 SWITCHES = [["controller.tau_n_max=0.02"], ["controller.eta_step=exact"], ["controller.eta_leak=5"],
-            ["controller.eta_emod=5"], ["controller.eta_max=0.3"], ["controller.eta_deadzone=0.5"]]
+            ["controller.eta_emod=5"], ["controller.eta_max=0.3"], ["controller.eta_deadzone=0.5"],
+            # the wrap acts only once |q2 - q2d| > pi: start the reference 3.5 rad off
+            ["controller.wrap_qn=true", "reference.q2d0_offset=3.5", "controller.tau_n_max=1"]]
 
 
 @pytest.mark.parametrize("extra", SWITCHES)
 def test_each_switch_acts_in_the_fast_cases(extra):
     """The switch cases above are not vacuous: each changes tau_n or eta within 0.4 s."""
-    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4"])
-    a, b = simulate(cfg), simulate(apply_overrides(cfg, extra))
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4", *extra[1:]])
+    a, b = simulate(cfg), simulate(apply_overrides(cfg, extra[:1]))
     ch = [not np.array_equal(a.topics[tp][k], b.topics[tp][k])
           for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))]
     assert any(ch)

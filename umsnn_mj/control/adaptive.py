@@ -54,7 +54,12 @@ finite-time law 40d overshoots eta = 0 every step, a 2-cycle of amplitude
   * ``eta_leak`` = sigma > 0, sigma-modification:  eta_dot = (40d) - sigma eta;
   * ``eta_emod`` = sigma_e > 0, e-modification:    eta_dot = (40d) - sigma_e |delta_n| eta;
   * ``eta_max`` > 0, projection onto |eta| <= eta_max (a clip after each step);
-  * ``eta_deadzone`` = d > 0, dead zone:           eta_dot = 0 while |delta_n| <= d.
+  * ``eta_deadzone`` = d > 0, dead zone:           eta_dot = 0 while |delta_n| <= d;
+  * ``wrap_qn``: the passive joint's angle error taken on the circle (a revolute joint only),
+        q_tilde_n = q_n - q_nd - 2 pi floor((q_n - q_nd + pi) / (2 pi))  in [-pi, pi),
+    so that a link that has slipped whole turns against q_nd is not an error of 2 pi k rad; it
+    bounds Lambda_n q_tilde_n, which enters rho_n, delta_n and, through rho_n and rho_n_dot, the
+    collocated regressor Y_c (eq 22).
 """
 
 from __future__ import annotations
@@ -112,6 +117,7 @@ class ControllerConfig:
     eta_emod: float = 0.0  # s/rad, e-modification: eta_dot = (40d) - eta_emod |delta_n| eta
     eta_max: float = 0.0  # > 0: |eta| <= eta_max (clip after each step)
     eta_deadzone: float = 0.0  # rad/s, > 0: eta_dot = 0 while |delta_n| <= eta_deadzone
+    wrap_qn: bool = False  # passive joint revolute: q_tilde_n wrapped to [-pi, pi) (eq 17 on the circle)
 
     def __post_init__(self) -> None:
         if self.theorem not in (1, 2):
@@ -173,6 +179,11 @@ class ControlOutput:
     chi_hat: float
 
 
+def wrap_angle(x: float) -> float:
+    """x - 2 pi floor((x + pi) / (2 pi)), in [-pi, pi) (the fast path uses the same formula)."""
+    return float(x - 2.0 * np.pi * np.floor((x + np.pi) / (2.0 * np.pi)))
+
+
 def odd_root(x: float, n: int) -> float:
     """Real (2n+1)-th root, defined for negative x: sign(x) |x|^(1/(2n+1))."""
     return float(np.sign(x) * abs(x) ** (1.0 / (2 * n + 1)))
@@ -214,8 +225,11 @@ class AdaptiveNNController:
         return float(np.sign(x))
 
     def filtered_errors(self, q, qd, q_d, qdot_d, qddot_d):
-        """Eqs (17), (19), (20)."""
+        """Eqs (17), (19), (20); with wrap_qn the passive angle error is taken in [-pi, pi)."""
         q_tilde = q - q_d
+        if self.cfg.wrap_qn:
+            q_tilde = q_tilde.copy()
+            q_tilde[1] = wrap_angle(q_tilde[1])
         qdot_tilde = qd - qdot_d
         rho = qdot_d - self.Lambda * q_tilde
         rho_dot = qddot_d - self.Lambda * qdot_tilde

@@ -24,8 +24,8 @@ from umsnn_mj.control.adaptive import ControllerConfig
  G_UPSILON, G_BETA, G_N, G_TANH, G_EPS, G_MU0, G_MU_DECAY, G_WN, G_PROJ, G_WIDTH, G_YSIGN,
  G_GMODEL, G_USE_ALPHA, G_USE_NN, G_USE_TAU_N, G_USE_ETA, G_USE_XI, G_USE_ZETA, G_DT, G_PLANT,
  G_TAU_MAX, G_DIST, G_STATE_MAX, G_TAU_N_MAX, G_ETA_EXACT, G_ETA_LEAK, G_ETA_EMOD, G_ETA_MAX,
- G_ETA_DZ) = range(40)
-N_GAINS = 40
+ G_ETA_DZ, G_WRAP_QN) = range(41)
+N_GAINS = 41
 PROJ = {"off": 0, "proof": 1, "printed": 2}
 
 # status codes returned by control_step
@@ -50,6 +50,7 @@ def pack_gains(c: ControllerConfig, *, dt: float, plant: str, tau_max: float, di
     g[G_STATE_MAX] = state_max
     g[G_TAU_N_MAX], g[G_ETA_EXACT] = c.tau_n_max, (1.0 if c.eta_step == "exact" else 0.0)
     g[G_ETA_LEAK], g[G_ETA_EMOD], g[G_ETA_MAX], g[G_ETA_DZ] = c.eta_leak, c.eta_emod, c.eta_max, c.eta_deadzone
+    g[G_WRAP_QN] = c.wrap_qn
     return g
 
 
@@ -148,6 +149,8 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     delta = np.empty(2)
     for i in range(2):  # eqs 17, 19, 20
         qt[i] = q[i] - ref[k, i]
+        if i == 1 and g[G_WRAP_QN] > 0.5:  # adaptive.wrap_angle
+            qt[i] = qt[i] - 2.0 * np.pi * np.floor((qt[i] + np.pi) / (2.0 * np.pi))
         qdt[i] = qd[i] - ref[k, 2 + i]
         rho[i] = ref[k, 2 + i] - lam[i] * qt[i]
         rhod[i] = ref[k, 4 + i] - lam[i] * qdt[i]

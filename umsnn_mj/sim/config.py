@@ -93,6 +93,9 @@ class RunConfig:
             v = getattr(self, name)
             if len(v) != 2 or not all(np.isfinite(x) for x in v):
                 raise ConfigError(f"{name} = {v!r}: two finite numbers")
+        if self.controller.wrap_qn and self.plant != "manipulator":
+            raise ConfigError(f"controller.wrap_qn = true: only for a revolute passive joint (the arm), "
+                              f"not for {self.plant}'s slide")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: a non-negative integer")
 

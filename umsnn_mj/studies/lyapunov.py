@@ -16,9 +16,10 @@ one key moves it and a sweep spec can grid over it. Three measurements:
   reduced to one row per second (max |q2 - q2d|, max |tau|, ...) and a few scalars, among them
   the first t with |tau| > 60 N m.
 
+* :func:`mechanism`: the eta 2-cycle and the sampled loop's gain limit behind the blow-up;
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
-``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,figure} --out DIR``
+``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
 writes ``.npz``/``.json`` files to DIR and the figures from them (commands in FINDINGS.md).
 """
 
@@ -236,6 +237,50 @@ def steering_evidence(*, duration: float = 250.0, times=(10, 50, 100, 150, 200, 
     return out
 
 
+def mechanism(*, dt: float, duration: float, times=(60, 150, 250, 300, 330)) -> dict:
+    """The two discrete-time effects behind the printed law's blow-up, on the default arm.
+
+    (a) The Euler step of 40d, eta+ = eta - dt K3 delta_n^2 sgn(eta) |eta|^(1/5) (chi_hat ~ 0), has
+    a 2-cycle +-A with 2A = dt K3 delta_n^2 A^(1/5), i.e. A = (dt K3 delta_n^2 / 2)^(5/4): eta
+    flips sign every step at that amplitude instead of reaching 0 (continuous time) and staying.
+    (b) Near delta_c = 0 the torque's slope in delta_c is k = K1 + n eta_r beta_m^2 / rho
+    + |delta_n| (|eta| + K2) / sign_eps; the sampled loop M_eff delta_c' = -k delta_c (torque held
+    over dt, M_eff = D11 - D12^2 / D22 the driven link's inertia with the passive one free) is
+    stable only while k dt / M_eff < 2. Returns, per second in ``times``, max |eta|, the
+    predicted A and the sign flips, and the first t with k dt / M_eff > 2 beside the first t with
+    |tau| > 60 N m."""
+    from umsnn_mj.sim.presets import get_preset
+    from umsnn_mj.sim.runner import simulate
+
+    cfg = apply_overrides(get_preset("manipulator"), [f"sim.duration={duration}", f"sim.timestep={dt}"])
+    r = simulate(cfg)
+    c, p = cfg.controller, cfg.params
+    t, dn = r.t, r.topics["/errors"]["delta"][:, 1]
+    eta, tau, q2 = r.topics["/adaptation"]["eta"], r.topics["/control"]["tau"], r.topics["/state"]["q"][:, 1]
+    eta_used = np.concatenate(([c.eta0], eta[:-1]))
+    A = (dt * c.K3 * dn**2 / 2) ** 1.25
+    res: dict = {"dt": dt, "diverged": r.diverged, "t_end": float(t[-1]), "per_second": {}}
+    for a in times:
+        sl = (t > a - 1) & (t < a)
+        if not sl.any():
+            continue
+        res["per_second"][a] = {"max_abs_eta": float(np.abs(eta[sl]).max()), "A_pred": float(A[sl].max()),
+                                "sign_flips": int(np.sum(np.diff(np.sign(eta[sl])) != 0)),
+                                "steps": int(sl.sum())}
+    a1 = p.I1 + p.m1 * p.lc1**2 + p.m2 * p.l1**2
+    a2 = p.m2 * p.lc2 * p.l1
+    a3 = p.I2 + p.m2 * p.lc2**2
+    m_eff = a1 - a2**2 * np.cos(q2) ** 2 / a3
+    xi_slope = c.n * c.eta_r * c.beta_m**2 / c.rho
+    ratio = (c.K1 + xi_slope + np.abs(dn) * (np.abs(eta_used) + c.K2) / c.sign_eps) * dt / m_eff
+    over, tover = np.nonzero(ratio > 2)[0], np.nonzero(np.abs(tau) > TAU_LIMIT)[0]
+    res.update(first_t_gain_ratio_over_2=float(t[over[0]]) if len(over) else None,
+               first_t_tau_over_60=float(t[tover[0]]) if len(tover) else None,
+               max_gain_ratio=float(ratio.max()), M_eff_range=[float(m_eff.min()), float(m_eff.max())],
+               xi_slope=xi_slope)
+    return res
+
+
 # --- the closed loop, reduced to one row per second ----------------------------------------------
 
 def perturbed(cfg: RunConfig, eps: float, where: str = "reference") -> RunConfig:
@@ -260,7 +305,8 @@ def reduce_rollout(r, *, every: float = 1.0, settle: float = 10.0, tau_limit: fl
     the fraction of steps whose printed |tau_n| magnitude |delta_n|(|eta| + K2) exceeds
     controller.tau_n_max (when that switch is on)."""
     t = r.t
-    e = r.topics["/errors"]["q_tilde"]
+    # q - q_d from the state and the reference (the law's own q_tilde may be wrapped: wrap_qn)
+    e = r.topics["/state"]["q"] - r.topics["/reference"]["q_d"]
     tau = r.topics["/control"]["tau"]
     tau_n = r.topics["/control"]["tau_n"]
     eta = r.topics["/adaptation"]["eta"]
@@ -378,7 +424,8 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "cart", "steer", "figure"))
+    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "cart", "steer",
+                                       "mechanism", "figure"))
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--workers", type=int, default=2)
@@ -429,6 +476,11 @@ def main(argv=None) -> int:
                  for name, ov in CANDIDATES.items() for e in EPS_SIGNED]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
+    if a.what == "mechanism":
+        res = {f"{dt:g}": mechanism(dt=dt, duration=d) for dt, d in ((1e-3, 345.0), (5e-4, 600.0))}
+        (a.out / "mechanism.json").write_text(json.dumps(res, indent=1))
+        print(json.dumps(res, indent=1))
+        return 0
     if a.what == "steer":
         ev = steering_evidence(duration=a.duration or 250.0)
         (a.out / "steer.json").write_text(json.dumps(ev, indent=1))
@@ -459,6 +511,11 @@ CANDIDATES = {  # the printed law itself is the "torque" command's default prese
     "eta_emod1": ["controller.eta_emod=1"],
     "eta_max1": ["controller.eta_max=1"],
     "eta_deadzone1": ["controller.eta_deadzone=1"],
+    # the passive angle error on the circle (a link that slipped whole turns against q2d)
+    "wrap": ["controller.wrap_qn=true"],
+    "eta_exact+wrap": ["controller.eta_step=exact", "controller.wrap_qn=true"],
+    "tau_n_max10+wrap": ["controller.tau_n_max=10", "controller.wrap_qn=true"],
+    "tau_n_max40+wrap": ["controller.tau_n_max=40", "controller.wrap_qn=true"],
 }
 
 
