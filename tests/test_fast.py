@@ -24,6 +24,18 @@ CASES = [
     ("manipulator", "default", ["law=computed-torque", "params.gravity=printed", "params.fv2=0.1"]),
     ("vibro-cart", "default", ["law=computed-torque", "params.k=0.1", "params.c=0.01"]),
     ("vibro-cart", "default", ["law=pd", "baseline.kp=5"]),
+    # the switches of issue 9, each with a value that acts within 0.4 s (checked below)
+    ("manipulator", "default", ["controller.tau_n_max=0.02"]),
+    ("manipulator", "default", ["controller.eta_step=exact"]),
+    ("manipulator", "default", ["controller.eta_leak=5"]),
+    ("manipulator", "default", ["controller.eta_emod=5"]),
+    ("manipulator", "default", ["controller.eta_max=0.3"]),
+    ("manipulator", "default", ["controller.eta_deadzone=0.5"]),
+    ("manipulator", "theorem1", ["controller.tau_n_max=0.02", "controller.eta_step=exact",
+                                 "controller.eta_leak=1", "controller.eta_max=0.45"]),
+    ("vibro-cart", "default", ["controller.tau_n_max=0.5", "controller.eta_step=exact"]),
+    ("manipulator", "default", ["controller.wrap_qn=true", "reference.q2d0_offset=3.5",
+                                "controller.tau_n_max=1"]),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]
 
@@ -71,3 +83,19 @@ def test_layout_matches_kernel_columns(na):
     cfg = get_preset("manipulator")
     assert pack_gains(cfg.controller, dt=1e-3, plant="manipulator", tau_max=1.0, disturbance=True,
                       state_max=1.0).shape == (N_GAINS,)
+
+
+SWITCHES = [["controller.tau_n_max=0.02"], ["controller.eta_step=exact"], ["controller.eta_leak=5"],
+            ["controller.eta_emod=5"], ["controller.eta_max=0.3"], ["controller.eta_deadzone=0.5"],
+            # the wrap acts only once |q2 - q2d| > pi: start the reference 3.5 rad off
+            ["controller.wrap_qn=true", "reference.q2d0_offset=3.5", "controller.tau_n_max=1"]]
+
+
+@pytest.mark.parametrize("extra", SWITCHES)
+def test_each_switch_acts_in_the_fast_cases(extra):
+    """The switch cases above are not vacuous: each changes tau_n or eta within 0.4 s."""
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4", *extra[1:]])
+    a, b = simulate(cfg, keep=True), simulate(apply_overrides(cfg, extra[:1]), keep=True)
+    ch = [not np.array_equal(a.topics[tp][k], b.topics[tp][k])
+          for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))]
+    assert any(ch)

@@ -73,12 +73,16 @@ class ManipulatorReferenceConfig:
     ramp: float = 3.0  # s, blend from q1(0) into the printed q1d; 0 = as printed
     q2d_friction: bool = True  # eq 51 as printed includes F_n
     q2d_disturbance: bool = True  # eq 51 as printed includes tau_dn
+    q2d0_offset: float = 0.0  # rad, q2d(0) = q2(0) - q2d0_offset: with q0 = (q1(0), q2d(0) + eps)
+    #                          and q2d0_offset = eps the plant starts eps off the same q2d(t)
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "omega", "ramp"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigError(f"reference.{name} = {v!r}: must be a finite number >= 0")
+        if not np.isfinite(self.q2d0_offset):
+            raise ConfigError(f"reference.q2d0_offset = {self.q2d0_offset!r}: must be finite")
 
 
 def _q1d_printed(t, c: ManipulatorReferenceConfig):
@@ -98,20 +102,22 @@ def _q1d(t, q1_0, c: ManipulatorReferenceConfig):
 
 def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
                           nominal: arm.ManipulatorParams) -> Reference:
-    """q1d as printed (optionally ramped in), q2d from eq (51) by RK4 on the grid ``t``."""
+    """q1d as printed (optionally ramped in), q2d from eq (51) by RK4 on the grid ``t``,
+    from q2d(0) = q2(0) - ``c.q2d0_offset``, q2d_dot(0) = 0."""
     n = len(t)
     q1, dq1, ddq1 = _q1d(t, q0[0], c)
     q2 = np.empty(n)
     dq2 = np.empty(n)
     ddq2 = np.empty(n)
-    q2[0], dq2[0] = q0[1], 0.0
+    q2d0 = float(q0[1]) - c.q2d0_offset
+    q2[0], dq2[0] = q2d0, 0.0
     h = np.diff(t)
     m1, dm1, ddm1 = _q1d(t[:-1] + 0.5 * h, q0[0], c)  # q1d at the RK4 mid-stages
     acc = arm.passive_reference_accel
     kw = dict(with_friction=c.q2d_friction, with_disturbance=c.q2d_disturbance)
     q1l, dq1l, ddq1l, tl = q1.tolist(), dq1.tolist(), ddq1.tolist(), t.tolist()
     m1l, dm1l, ddm1l, hl = m1.tolist(), dm1.tolist(), ddm1.tolist(), h.tolist()
-    x, v = float(q0[1]), 0.0
+    x, v = q2d0, 0.0
     for i in range(n - 1):
         hh, tt = hl[i], tl[i]
         tm = tt + 0.5 * hh
@@ -154,6 +160,7 @@ class CartReferenceConfig:
     # x_d
     normal: Literal["dynamic", "static"] = "dynamic"  # x_d's friction normal force: N(t) (the pendulum's), or (M + m) g
     x_d_disturbance: bool = False  # include tau_dn in the x_d integration
+    x_d0_offset: float = 0.0  # m, x_d(0) = x(0) - x_d0_offset (a perturbation of the cart's start)
 
     def __post_init__(self) -> None:
         if self.shape not in CART_SHAPES:
@@ -178,6 +185,8 @@ class CartReferenceConfig:
             raise ConfigError(f"reference.theta_lo = {self.theta_lo!r}: must differ from theta_hi")
         if not (np.isfinite(self.blend) and self.blend >= 0):
             raise ConfigError(f"reference.blend = {self.blend!r}: must be a finite number >= 0")
+        if not np.isfinite(self.x_d0_offset):
+            raise ConfigError(f"reference.x_d0_offset = {self.x_d0_offset!r}: must be finite")
 
 
 def _stroke(u, a, b, T):
@@ -265,7 +274,7 @@ class CartXd:
 
         self._ss = stick_slip
         self.c, self.p, self.theta0 = c, nominal, float(q0[0])
-        self.t, self.x, self.v = None, float(q0[1]), 0.0
+        self.t, self.x, self.v = None, float(q0[1]) - c.x_d0_offset, 0.0
         self._PF = None  # forcing at self.t (a function of self.t alone)
         self.slips = 0
 
@@ -398,7 +407,7 @@ class ManipulatorReferenceStream(ReferenceStream):
         # constants of passive_reference_accel, computed as it computes them
         self._k = (p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2, p.c2,
                    p.a2, p.dist_freq, bool(c.q2d_friction), bool(c.q2d_disturbance))
-        self._xv = np.array([float(q0[1]), 0.0])
+        self._xv = np.array([float(q0[1]) - c.q2d0_offset, 0.0])
 
     def _rows(self, k0, n):
         t = self._times(k0, n)
