@@ -6,7 +6,7 @@ MJCF plants: a two-link arm with a passive elbow (Sec. 4.1) and a
 pendulum-driven cart on a floor with Coulomb friction (Sec. 4.2).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 _gl_default = None  # the MUJOCO_GL value set by _default_gl (None: the user's own, or unset)
 
 

@@ -72,7 +72,8 @@ line naming the file and the field.
 
 Results (see :mod:`umsnn_mj.studies.sweep`): ``<out>/results.csv`` with one row per
 rollout in that order: index, variant, the varying keys (their resolved values),
-random_draw / mc_draw (when drawn), seed, key (sha256 of the resolved config), diverged,
+random_draw / mc_draw (when drawn), seed, key (sha256 of the resolved config's non-default
+fields), diverged,
 reason, the kept metrics, wall_time_s.
 """
 
@@ -80,6 +81,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -182,7 +184,7 @@ class Job:
     """One rollout of a sweep, in expansion order."""
 
     index: int
-    key: str  # sha256 of config.to_json()
+    key: str  # config_key(config): sha256 of the version and the config's non-default fields
     variant: str
     params: dict  # varying key -> resolved value (JSON types)
     random_draw: int | None
@@ -558,13 +560,49 @@ def _resolved(cfg, key: str):
 
 
 def config_key(cfg) -> str:
-    """The rollout's key: sha256 of the package version and its resolved config JSON."""
+    """The rollout's key: sha256 of the package version and the resolved config's fields that
+    differ from their dataclass defaults (JSON). A field added to the config later, at a
+    default that keeps the old behaviour, leaves the keys of earlier rollouts as they were."""
     import hashlib
 
     import umsnn_mj
 
-    # the package version is part of the key: a rerun after a code change recomputes
-    return hashlib.sha256(f"umsnn_mj {umsnn_mj.__version__}\n{cfg.to_json()}".encode()).hexdigest()
+    text = json.dumps(_non_default(cfg), sort_keys=True)
+    # the package version is part of the key: a rerun after a release recomputes
+    return hashlib.sha256(f"umsnn_mj {umsnn_mj.__version__}\n{text}".encode()).hexdigest()
+
+
+def _non_default(obj):
+    """The fields of a (nested) config dataclass whose values differ from the field's default."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            sub = _non_default(v)
+            if sub or type(v) is not _default_type(f):
+                out[f.name] = {"__type__": type(v).__name__, **sub}
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        if default is dataclasses.MISSING or v != default:
+            out[f.name] = _jsonable(v)
+    return out
+
+
+def _default_type(f):
+    if f.default_factory is not dataclasses.MISSING:
+        return type(f.default_factory())
+    return type(f.default)
+
+
+def _jsonable(v):
+    if isinstance(v, (tuple, list)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
 
 
 def n_rollouts(spec: Spec) -> int:

@@ -13,7 +13,8 @@ Output folder (``<out>``)::
     results.parquet      the same, when pyarrow is installed
     status.json          rows finished / total, and whether the sweep is complete
 
-The key of a rollout is the sha256 of its resolved config JSON (``RunConfig.to_json``),
+The key of a rollout is the sha256 of the package version and its resolved config's fields that
+differ from their defaults (:func:`umsnn_mj.studies.spec.config_key`),
 so a rerun of the same spec (or of a changed spec that shares rollouts) skips every
 finished key, whatever killed the earlier run. Identical configs reached twice in one
 spec (e.g. two variants that resolve to the same config) run once and fill both rows.
