@@ -153,9 +153,14 @@ def _cli(*args, **kw):
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_signal_stops_cleanly_with_valid_log(tmp_path, sig, code):
     out = tmp_path / "run"
-    p = _cli("run", "manipulator", "--duration", "1e5", "--log-rate", "1", "--no-progress",
+    # 100 Hz: the first MCAP chunk (1 MB of messages, ~24 s simulated) reaches the file early,
+    # which tells the test the run is under way, however loaded the machine is
+    p = _cli("run", "manipulator", "--duration", "2000", "--log-rate", "100", "--no-progress",
              "--out", str(out))
-    time.sleep(3.0)  # start-up (< 1 s) and some simulated seconds
+    partial = tmp_path / "run.partial" / "log.mcap.partial"
+    deadline = time.time() + 60
+    while time.time() < deadline and not (partial.exists() and partial.stat().st_size > 200_000):
+        time.sleep(0.02)
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == code, err
@@ -166,11 +171,44 @@ def test_signal_stops_cleanly_with_valid_log(tmp_path, sig, code):
     log = read_log(done / "log.mcap")
     st = log.status
     assert log.complete and st["finished"] is False and st["stopped_by"] == signal.Signals(sig).name
-    assert st["t"] > 10.0  # s simulated before the signal
-    # every simulated second is in the log (1 Hz), and the metrics cover every step
-    assert len(log["/state"]["t"]) == int(st["t"] // 1.0) + (st["t"] % 1.0 > 0)
+    assert 20.0 <= st["t"] < 2000.0  # s simulated before the signal (whole chunks of 10 s)
+    # every sample up to where it stopped is in the log (100 Hz: every 10th step), and the
+    # metrics cover every step
+    n = round(st["t"] / 1e-3)
+    assert len(log["/state"]["t"]) == -(-n // 10)
+    np.testing.assert_array_equal(log["/state"]["t"], np.arange(0, n, 10) * 1e-3)
     metrics = json.loads((done / "metrics.json").read_text())
-    assert metrics == st["metrics"] and metrics["n_steps"] == round(st["t"] / 1e-3)
+    assert metrics == st["metrics"] and metrics["n_steps"] == n
+
+
+def test_a_long_run_stopped_keeps_every_simulated_second(tmp_path):
+    """--duration 1e7 at 1 Hz (the rate that fits a disk): stopped, it holds every second."""
+    import re
+    import threading
+
+    out = tmp_path / "long"
+    p = _cli("run", "manipulator", "--duration", "1e7", "--log-rate", "1", "--out", str(out))
+    seen, text = threading.Event(), []
+
+    def watch():  # the progress bar on stderr says when the first chunks are done
+        buf = ""
+        while (ch := p.stderr.read(1)):
+            buf += ch
+            if re.search(r"\b[2-9]\d\.\dk/|\b\d{3}k/", buf):
+                seen.set()
+        text.append(buf)
+
+    th = threading.Thread(target=watch)
+    th.start()
+    assert seen.wait(60)  # >= 20k steps (20 s simulated)
+    p.send_signal(signal.SIGTERM)
+    p.wait(timeout=60)
+    th.join(timeout=10)
+    assert p.returncode == 143, text
+    log = read_log(tmp_path / "long.incomplete" / "log.mcap")
+    t = log.status["t"]
+    assert t >= 10.0 and log.complete
+    np.testing.assert_array_equal(log["/state"]["t"], np.arange(int(round(t))) * 1.0)
 
 
 def test_rerun_never_deletes_an_incomplete_run(tmp_path, capsys):
