@@ -149,6 +149,45 @@ def test_rbf_basis_eq_10():
     np.testing.assert_allclose(phi, np.exp(-np.array([5.0, 1.0, 1.0]) / 8.0))
 
 
+def test_rbf_scaling_is_a_gaussian_with_per_dimension_widths():
+    rng = np.random.default_rng(1)
+    z, off, sc = rng.normal(size=10), rng.normal(size=10), rng.uniform(0.1, 5.0, size=10)
+    C = rbf.random_centres(4, 1.0, rng)
+    phi = rbf.basis(rbf.scaled(z, off, sc), C, 0.7)
+    # in z: centres off + sc * C_i, width 0.7 * sc_j along dimension j
+    by_hand = np.exp(-np.sum(((z - off - sc * C) / (0.7 * sc)) ** 2, axis=1) / 2.0)
+    np.testing.assert_allclose(phi, by_hand, rtol=1e-12)
+
+
+def test_rbf_random_layout_is_seeded_and_in_the_cube():
+    a = rbf.centres("random", 20, 1.5, seed=3)
+    np.testing.assert_array_equal(a, rbf.centres("random", 20, 1.5, seed=3))
+    assert a.shape == (20, rbf.Z_DIM) and np.abs(a).max() <= 1.5
+    assert not np.array_equal(a, rbf.centres("random", 20, 1.5, seed=4))
+    c = make(rbf_layout="random", n_nodes=20, rbf_span=1.5, rbf_seed=3)
+    np.testing.assert_array_equal(c.centres, a)
+
+
+def test_rbf_diagonal_sees_only_norm_and_sum():
+    # ||s - c 1||^2 = ||s||^2 - 2 c sum(s) + 10 c^2: any two inputs with the same norm and sum
+    # (here a permutation) give the same phi, whatever k, span and width
+    rng = np.random.default_rng(2)
+    s = rng.normal(size=10)
+    C = rbf.diagonal_centres(11, 2.0)
+    np.testing.assert_allclose(rbf.basis(s, C, 3.0), rbf.basis(rng.permutation(s), C, 3.0), rtol=1e-12)
+
+
+def test_controller_basis_uses_the_scaled_input():
+    off, sc = tuple(np.linspace(-1, 1, 10)), tuple(np.linspace(0.5, 2, 10))
+    c = make(rbf_offset=off, rbf_scale=sc, Upsilon=1.0, eta0=0.5)
+    c.state.W_hat = np.linspace(0.1, 1.1, 11)
+    q, qd, q_d, qdot_d, qddot_d = (np.array([0.1 * i, -0.2 * i]) for i in range(1, 6))
+    out = c.step(0.0, q, qd, q_d, qdot_d, qddot_d)
+    z = rbf.rbf_input(q - q_d, qd - qdot_d, q_d, qdot_d, qddot_d)
+    phi = rbf.basis((z - np.array(off)) / np.array(sc), rbf.diagonal_centres(11, 2.0), 3.0)
+    assert out.chi_hat == pytest.approx(np.linspace(0.1, 1.1, 11) @ phi, rel=1e-12)
+
+
 def test_cart_regressor_used_with_four_parameters():
     c = AdaptiveNNController(ControllerConfig(g_model=9.81), regressor=cart.regressor_c, n_alpha=4,
                              dt=2e-5)
@@ -157,7 +196,9 @@ def test_cart_regressor_used_with_four_parameters():
 
 
 @pytest.mark.parametrize("kw", [dict(theorem=3), dict(K1=-1.0), dict(sign="sign"),
-                                dict(projection="maybe"), dict(Lambda=(1.0,)), dict(n=0)])
+                                dict(projection="maybe"), dict(Lambda=(1.0,)), dict(n=0),
+                                dict(rbf_layout="grid"), dict(rbf_scale=(1.0,) * 9 + (0.0,)),
+                                dict(rbf_scale=(1.0,) * 9), dict(rbf_offset=(np.nan,) * 10)])
 def test_bad_controller_config(kw):
     with pytest.raises(ConfigError):
         ControllerConfig(**kw)

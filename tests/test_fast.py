@@ -19,6 +19,11 @@ CASES = [
                                 "params.gravity=printed", "controller.g_model=9.81",
                                 "controller.regressor_sign=-1", "sim.control_every=2",
                                 "sim.timestep=5e-4"]),
+    ("manipulator", "default", ["controller.rbf_layout=random", "controller.n_nodes=30",
+                                "controller.rbf_seed=3", "controller.rbf_width=1.5",
+                                "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
+                                "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
+                                "controller.Upsilon=20", "controller.W_N=100"]),
     ("vibro-cart", "default", []),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]

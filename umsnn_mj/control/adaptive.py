@@ -37,7 +37,8 @@ Choices the paper leaves open (each a ControllerConfig field, defaults documente
     On a discrete step the ball's surface is never hit exactly, so the "proof"
     mode applies the term when tr(W^T W) >= W_N and rescales W_hat back onto the
     ball after each step;
-  * W_N, alpha_hat(0), eta(0), the RBF layout are not given (see ControllerConfig).
+  * W_N, alpha_hat(0), eta(0), the RBF layout are not given (see ControllerConfig and
+    :mod:`umsnn_mj.control.rbf`: diagonal or random centres, optional per-dimension scaling of z).
 States are integrated with explicit Euler at the control period.
 """
 
@@ -50,6 +51,9 @@ import numpy as np
 
 from umsnn_mj.control import rbf
 from umsnn_mj.errors import ConfigError
+
+
+Z10 = tuple[float, float, float, float, float, float, float, float, float, float]  # one per z entry
 
 
 @dataclass(frozen=True)
@@ -79,7 +83,12 @@ class ControllerConfig:
     projection: Literal["proof", "printed", "off"] = "proof"
     n_nodes: int = 11  # RBF nodes k
     rbf_span: float = 2.0  # centres on the diagonal, c_i in [-span, span]
-    rbf_width: float = 3.0  # common width b of eq (10)
+    rbf_width: float = 3.0  # common width b of eq (10), in units of the scaled input s
+    rbf_layout: Literal["diagonal", "random"] = "diagonal"  # centres on the diagonal, or uniform in the cube
+    rbf_seed: int = 0  # seed of the "random" layout's centres (np.random.default_rng)
+    # per-dimension scaling of z (eq 22 order): the basis sees s = (z - rbf_offset) / rbf_scale
+    rbf_offset: Z10 = (0.0,) * 10  # units of each z entry (rad, rad/s, rad/s^2)
+    rbf_scale: Z10 = (1.0,) * 10  # same units; > 0
     alpha_hat0: Literal["zero", "nominal"] = "zero"  # alpha_hat(0): zeros or the nominal model's alpha
     regressor_sign: int = 1  # +1: Y_c derived from eq 22; -1: with the printed overall minus
     g_model: float = 0.0  # m/s^2, in-plane gravity the regressor assumes (structure, not a parameter)
@@ -110,6 +119,12 @@ class ControllerConfig:
             raise ConfigError(f"controller.n = {self.n!r}: must be an integer >= 1")
         if self.n_nodes < 1:
             raise ConfigError(f"controller.n_nodes = {self.n_nodes!r}: must be >= 1")
+        if self.rbf_layout not in rbf.LAYOUTS:
+            raise ConfigError(f"controller.rbf_layout = {self.rbf_layout!r}: allowed {', '.join(rbf.LAYOUTS)}")
+        if len(self.rbf_offset) != rbf.Z_DIM or not all(np.isfinite(x) for x in self.rbf_offset):
+            raise ConfigError(f"controller.rbf_offset = {self.rbf_offset!r}: {rbf.Z_DIM} finite numbers")
+        if len(self.rbf_scale) != rbf.Z_DIM or not all(np.isfinite(x) and x > 0 for x in self.rbf_scale):
+            raise ConfigError(f"controller.rbf_scale = {self.rbf_scale!r}: {rbf.Z_DIM} finite numbers > 0")
         if self.sign not in ("sgn", "tanh"):
             raise ConfigError(f"controller.sign = {self.sign!r}: allowed sgn, tanh")
         if self.projection not in ("proof", "printed", "off"):
@@ -169,7 +184,9 @@ class AdaptiveNNController:
         self._regressor = regressor
         self.n_alpha = n_alpha
         self.Lambda = np.asarray(cfg.Lambda, dtype=float)
-        self.centres = rbf.diagonal_centres(cfg.n_nodes, cfg.rbf_span)
+        self.centres = rbf.centres(cfg.rbf_layout, cfg.n_nodes, cfg.rbf_span, seed=cfg.rbf_seed)
+        self.z_offset = np.asarray(cfg.rbf_offset, dtype=float)
+        self.z_scale = np.asarray(cfg.rbf_scale, dtype=float)
         if cfg.alpha_hat0 == "nominal":
             if alpha_nominal is None:
                 raise ConfigError("controller.alpha_hat0 = 'nominal' needs a nominal model")
@@ -262,6 +279,17 @@ class AdaptiveNNController:
                 d -= delta_n * (W @ phi) * c.Upsilon * W / c.W_N
         return d
 
+    def W_hat_next(self, d_W: np.ndarray) -> np.ndarray:
+        """W_hat after one Euler step along d_W, rescaled onto the ball tr(W^T W) <= W_N in
+        the "proof" mode (the discrete step never lands on the ball's surface exactly)."""
+        c = self.cfg
+        W = self.state.W_hat + self.dt * d_W
+        if c.projection == "proof":
+            nrm2 = W @ W
+            if nrm2 > c.W_N:
+                W = W * np.sqrt(c.W_N / nrm2)
+        return W
+
     # --- one control step ---------------------------------------------------------------
     def step(self, t: float, q, qd, q_d, qdot_d, qddot_d) -> ControlOutput:
         """Torque for measured (q, qd) at time t; advances the controller's state by dt."""
@@ -274,8 +302,8 @@ class AdaptiveNNController:
         tau_c = float(Y @ st.alpha_hat) - c.K1 * delta_c - xi  # (40b)
         tau_n = self.tau_n(delta_c, delta_n)  # (40b)
         if c.use_nn:
-            phi = rbf.basis(rbf.rbf_input(q_tilde, qdot_tilde, q_d, qdot_d, qddot_d),
-                            self.centres, c.rbf_width)
+            z = rbf.rbf_input(q_tilde, qdot_tilde, q_d, qdot_d, qddot_d)  # (22)
+            phi = rbf.basis(rbf.scaled(z, self.z_offset, self.z_scale), self.centres, c.rbf_width)
             chi_hat = float(st.W_hat @ phi)  # (11)
         else:
             phi = None
@@ -289,12 +317,7 @@ class AdaptiveNNController:
         st.eta = st.eta + self.dt * d_eta
         st.kappa = st.kappa + self.dt * d_kappa
         if d_W is not None:
-            W = st.W_hat + self.dt * d_W
-            if c.projection == "proof":
-                nrm2 = W @ W
-                if nrm2 > c.W_N:
-                    W = W * np.sqrt(c.W_N / nrm2)
-            st.W_hat = W
+            st.W_hat = self.W_hat_next(d_W)
         return ControlOutput(tau=tau_c + tau_n, tau_c=tau_c, tau_n=tau_n, xi=xi, q_tilde=q_tilde,
                              qdot_tilde=qdot_tilde, delta=delta, rho=rho, rho_dot=rho_dot,
                              chi_hat=chi_hat)

@@ -121,14 +121,15 @@ def check_state(qpos, qvel, qadr, vadr, state_max):
 
 def work_size(n_alpha: int, n_nodes: int) -> int:
     """Length of the scratch array control_step works in (no allocation per step)."""
-    return 14 + n_alpha + n_nodes
+    return 24 + n_alpha + n_nodes
 
 
 @numba.njit(cache=True, nogil=True)
-def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres, st, p, r, w):
+def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres, zmap, st, p, r, w):
     """One control step of Theorem 1/2 (see adaptive.AdaptiveNNController.step).
 
-    ``ref`` is this step's reference row (q_d, qdot_d, qddot_d), ``r`` its record row,
+    ``ref`` is this step's reference row (q_d, qdot_d, qddot_d), ``centres`` the RBF centres
+    in the scaled input, ``zmap`` rows (offset, scale) of that scaling, ``r`` the record row,
     ``w`` scratch (:func:`work_size`). Returns a state code (the state left by the
     previous physics steps) without recording, else records the step into ``r`` and
     returns OK or a torque code."""
@@ -175,13 +176,20 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
     tau = tau_c + tau_n
     chi_hat = 0.0
     use_nn = g[G_USE_NN] > 0.5
-    if use_nn:  # eqs 10, 11
+    if use_nn:  # eqs 10, 11, 22 on the scaled input s = (z - offset) / scale
+        zs = w[14 + na + nk:24 + na + nk]
+        for i in range(2):
+            zs[i] = qt[i]
+            zs[2 + i] = qdt[i]
+            zs[4 + i] = ref[i]
+            zs[6 + i] = ref[2 + i]
+            zs[8 + i] = ref[4 + i]
+        for i in range(10):
+            zs[i] = (zs[i] - zmap[0, i]) / zmap[1, i]
         for j in range(nk):
             d2 = 0.0
-            for i in range(2):
-                d2 += (centres[j, i] - qt[i]) ** 2 + (centres[j, 2 + i] - qdt[i]) ** 2
-                d2 += (centres[j, 4 + i] - ref[i]) ** 2 + (centres[j, 6 + i] - ref[2 + i]) ** 2
-                d2 += (centres[j, 8 + i] - ref[4 + i]) ** 2
+            for i in range(10):
+                d2 += (centres[j, i] - zs[i]) ** 2
             phi[j] = np.exp(-d2 / (2.0 * g[G_WIDTH] * g[G_WIDTH]))
             chi_hat += W[j] * phi[j]
     theorem = int(g[G_THEOREM])
@@ -292,7 +300,7 @@ MJ_STEP = _mj_step_cfunc()
 
 @numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
-              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w):
+              vadr, ctrl, act, qfrc, ref, g, centres, zmap, st, p, rec, w):
     """Control steps k0 .. k1-1 with their physics, all compiled, without the GIL (a log
     writer thread runs meanwhile). ``ref`` and ``rec`` hold this chunk's rows (row j is
     step k0 + j). Returns (k, code): code OK and k = k1 when the chunk ran through; else
@@ -301,7 +309,7 @@ def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qp
     for k in range(k0, k1):
         j = k - k0
         code = control_step(k, k * dt_c, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref[j], g, centres,
-                            st, p, rec[j], w)
+                            zmap, st, p, rec[j], w)
         if code == NONFINITE_STATE or code == STATE_BOUND:
             return k, code
         if code != OK:

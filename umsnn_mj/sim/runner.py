@@ -325,6 +325,7 @@ class Simulation:
         self._ptrue = fk.pack_plant(cfg.plant, cfg.true_params())
         self._work = np.zeros(fk.work_size(self.ctrl.n_alpha, cfg.controller.n_nodes))
         self._qadr64, self._vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
+        self._zmap = np.vstack((self.ctrl.z_offset, self.ctrl.z_scale))
 
     def _fast_chunk(self, k0, k1, ref, rows):
         """Returns (steps done, reason or "", t_diverged)."""
@@ -332,8 +333,8 @@ class Simulation:
         k_new, code = fk.run_chunk(k0, k1, dt_c, sim.control_every, fk.MJ_STEP, self.model._address,
                                    data._address, data.warning.number, self.bad_qacc, data.qpos,
                                    data.qvel, self._qadr64, self._vadr64, data.ctrl, self.act,
-                                   data.qfrc_applied, ref, self._gains, self.ctrl.centres, self._fstate,
-                                   self._ptrue, rows, self._work)
+                                   data.qfrc_applied, ref, self._gains, self.ctrl.centres, self._zmap,
+                                   self._fstate, self._ptrue, rows, self._work)
         if code == fk.OK:
             if k_new == self.n:
                 return self._final_state(k_new)
