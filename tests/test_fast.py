@@ -24,6 +24,13 @@ CASES = [
                                 "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
                                 "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
                                 "controller.Upsilon=20", "controller.W_N=100"]),
+    # W_hat rides the ball tr(W^T W) = W_N for most of the run: the projection's case test
+    # right after a rescale must not hang on the rounding of a sum
+    ("manipulator", "default", ["sim.duration=3", "controller.rbf_layout=random",
+                                "controller.n_nodes=30", "controller.rbf_width=1.5",
+                                "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
+                                "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
+                                "controller.Upsilon=50", "controller.W_N=1e-3"]),
     ("vibro-cart", "default", []),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]
@@ -31,7 +38,7 @@ CASES = [
 
 @pytest.mark.parametrize("plant,preset,extra", CASES)
 def test_fast_matches_plain(plant, preset, extra):
-    cfg = apply_overrides(get_preset(plant, preset), ["sim.duration=0.4", *extra])
+    cfg = apply_overrides(get_preset(plant, preset), ["sim.duration=0.4", *extra])  # (or extra's)
     a, b = simulate(cfg, fast=True, keep=True), simulate(cfg, fast=False, keep=True)
     assert a.extra["fast"] and not b.extra["fast"]
     assert a.n_steps == b.n_steps and a.diverged == b.diverged and a.reason == b.reason

@@ -35,8 +35,10 @@ Choices the paper leaves open (each a ControllerConfig field, defaults documente
     (pushing outwards, which is what keeps tr(W^T W) <= W_N). Default
     ``projection="proof"``; ``"printed"`` follows the print; ``"off"`` drops it.
     On a discrete step the ball's surface is never hit exactly, so the "proof"
-    mode applies the term when tr(W^T W) >= W_N and rescales W_hat back onto the
-    ball after each step;
+    mode applies the term when tr(W^T W) >= W_N (1 - BALL_RTOL) and rescales W_hat
+    back onto the ball after each step (a W_hat just rescaled counts as on the ball,
+    whatever the rounding of tr(W^T W); without the tolerance the branch taken after a
+    rescale depended on the order of a floating-point sum);
   * W_N, alpha_hat(0), eta(0), the RBF layout are not given (see ControllerConfig and
     :mod:`umsnn_mj.control.rbf`: diagonal or random centres, optional per-dimension scaling of z).
 States are integrated with explicit Euler at the control period.
@@ -53,6 +55,7 @@ from umsnn_mj.control import rbf
 from umsnn_mj.errors import ConfigError
 
 
+BALL_RTOL = 1e-9  # relative tolerance of "tr(W^T W) = W_N" in the projection's case test
 Z10 = tuple[float, float, float, float, float, float, float, float, float, float]  # one per z entry
 
 
@@ -271,7 +274,7 @@ class AdaptiveNNController:
         if c.theorem == 2:
             d -= c.beta * c.Upsilon * abs(delta_n) * W
         if c.projection != "off":
-            on_ball = W @ W >= c.W_N
+            on_ball = W @ W >= c.W_N * (1.0 - BALL_RTOL)
             s = delta_n * (W @ phi)
             outwards = s > 0.0
             apply = outwards if c.projection == "proof" else not outwards

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from umsnn_mj.control.adaptive import ControllerConfig
+from umsnn_mj.control.adaptive import BALL_RTOL, ControllerConfig
 
 (G_THEOREM, G_LC, G_LN, G_K1, G_K2, G_K3, G_GAMMA_P, G_GAMMA, G_BETA_M, G_RHO, G_ETA_R,
  G_UPSILON, G_BETA, G_N, G_TANH, G_EPS, G_MU0, G_MU_DECAY, G_WN, G_PROJ, G_WIDTH, G_YSIGN,
@@ -217,7 +217,7 @@ def control_step(k, t, qpos, qvel, qadr, vadr, ctrl, act, qfrc, ref, g, centres,
             ww += W[j] * W[j]
             wphi += W[j] * phi[j]
         apply = False
-        if proj != 0 and ww >= g[G_WN]:
+        if proj != 0 and ww >= g[G_WN] * (1.0 - BALL_RTOL):
             outwards = dn * wphi > 0.0
             apply = outwards if proj == 1 else not outwards
         nrm2 = 0.0
