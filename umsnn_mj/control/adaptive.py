@@ -123,7 +123,8 @@ class ControllerConfig:
         if self.n_nodes < 1:
             raise ConfigError(f"controller.n_nodes = {self.n_nodes!r}: must be >= 1")
         if self.rbf_layout not in rbf.LAYOUTS:
-            raise ConfigError(f"controller.rbf_layout = {self.rbf_layout!r}: allowed {', '.join(rbf.LAYOUTS)}")
+            raise ConfigError(f"controller.rbf_layout = {self.rbf_layout!r}: "
+                              f"allowed {', '.join(rbf.LAYOUTS)}")
         if len(self.rbf_offset) != rbf.Z_DIM or not all(np.isfinite(x) for x in self.rbf_offset):
             raise ConfigError(f"controller.rbf_offset = {self.rbf_offset!r}: {rbf.Z_DIM} finite numbers")
         if len(self.rbf_scale) != rbf.Z_DIM or not all(np.isfinite(x) and x > 0 for x in self.rbf_scale):
