@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from umsnn_mj.control.adaptive import ControllerConfig
+from umsnn_mj.control.adaptive import BALL_RTOL, ControllerConfig
 
 (G_THEOREM, G_LC, G_LN, G_K1, G_K2, G_K3, G_GAMMA_P, G_GAMMA, G_BETA_M, G_RHO, G_ETA_R,
  G_UPSILON, G_BETA, G_N, G_TANH, G_EPS, G_MU0, G_MU_DECAY, G_WN, G_PROJ, G_WIDTH, G_YSIGN,
@@ -131,15 +131,16 @@ C_Q, C_REF, C_ERR, C_TAU, C_TAU_APPLIED, C_ALPHA = 1, 5, 11, 17, 21, 22
 
 def work_size(n_alpha: int, n_nodes: int) -> int:
     """Length of the scratch array control_step works in (no allocation per step)."""
-    return max(22 + n_alpha + n_nodes, 28)
+    return max(32 + n_alpha + n_nodes, 28)
 
 
 @numba.njit(cache=True, nogil=True)
-def control_step(t, y, ytrue, ref, g, centres, st, p, r, w):
+def control_step(t, y, ytrue, ref, g, centres, zmap, st, p, r, w):
     """One control step of Theorem 1/2 (see adaptive.AdaptiveNNController.step).
 
     ``y`` = [q, qdot] as measured (what the law sees), ``ytrue`` the plant's (recorded in
-    /state); ``ref`` this step's reference row (q_d, qdot_d, qddot_d), ``r`` its record
+    /state); ``ref`` this step's reference row (q_d, qdot_d, qddot_d), ``centres`` the RBF
+    centres in the scaled input, ``zmap`` rows (offset, scale) of that scaling, ``r`` its record
     row, ``w`` scratch (:func:`work_size`). Records the step into ``r`` (all but
     tau_applied, which the actuation writes) and returns OK or a torque code."""
     plant = int(g[G_PLANT])
@@ -186,13 +187,20 @@ def control_step(t, y, ytrue, ref, g, centres, st, p, r, w):
     tau = tau_c + tau_n
     chi_hat = 0.0
     use_nn = g[G_USE_NN] > 0.5
-    if use_nn:  # eqs 10, 11
+    if use_nn:  # eqs 10, 11, 22 on the scaled input s = (z - offset) / scale
+        zs = w[22 + na + nk:32 + na + nk]
+        for i in range(2):
+            zs[i] = qt[i]
+            zs[2 + i] = qdt[i]
+            zs[4 + i] = ref[i]
+            zs[6 + i] = ref[2 + i]
+            zs[8 + i] = ref[4 + i]
+        for i in range(10):
+            zs[i] = (zs[i] - zmap[0, i]) / zmap[1, i]
         for j in range(nk):
             d2 = 0.0
-            for i in range(2):
-                d2 += (centres[j, i] - qt[i]) ** 2 + (centres[j, 2 + i] - qdt[i]) ** 2
-                d2 += (centres[j, 4 + i] - ref[i]) ** 2 + (centres[j, 6 + i] - ref[2 + i]) ** 2
-                d2 += (centres[j, 8 + i] - ref[4 + i]) ** 2
+            for i in range(10):
+                d2 += (centres[j, i] - zs[i]) ** 2
             phi[j] = np.exp(-d2 / (2.0 * g[G_WIDTH] * g[G_WIDTH]))
             chi_hat += W[j] * phi[j]
     theorem = int(g[G_THEOREM])
@@ -235,7 +243,7 @@ def control_step(t, y, ytrue, ref, g, centres, st, p, r, w):
             ww += W[j] * W[j]
             wphi += W[j] * phi[j]
         apply = False
-        if proj != 0 and ww >= g[G_WN]:
+        if proj != 0 and ww >= g[G_WN] * (1.0 - BALL_RTOL):
             outwards = dn * wphi > 0.0
             apply = outwards if proj == 1 else not outwards
         nrm2 = 0.0
@@ -465,7 +473,7 @@ MJ_STEP = _mj_step_cfunc()
 
 @numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
-              vadr, ctrl, act, qfrc, ref, g, centres, st, p, rec, w, pert, pg, mbuf, tbuf, lag, bg,
+              vadr, ctrl, act, qfrc, ref, g, centres, zmap, st, p, rec, w, pert, pg, mbuf, tbuf, lag, bg,
               pn):
     """Control steps k0 .. k1-1 with their physics, all compiled, without the GIL (a log
     writer thread runs meanwhile). ``ref``, ``rec`` and ``pert`` hold this chunk's rows
@@ -487,7 +495,7 @@ def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qp
         measure(k, qpos, qvel, qadr, vadr, pert[j], pg, mbuf, ytrue, y)
         r = rec[j]
         if law == 0:
-            code = control_step(k * dt_c, y, ytrue, ref[j], g, centres, st, p, r, w)
+            code = control_step(k * dt_c, y, ytrue, ref[j], g, centres, zmap, st, p, r, w)
         else:
             code = baseline_step(k * dt_c, y, ytrue, ref[j], g, bg, p, pn, r, w)
         if code != OK:

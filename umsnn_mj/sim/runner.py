@@ -336,8 +336,10 @@ class Simulation:
         if cfg.law != "adaptive-nn":  # a baseline has no adaptive state: zeros of the right size
             self._fstate = np.zeros(2 + 2 * self.ctrl.n_alpha + cfg.controller.n_nodes)
             self._centres = np.zeros((cfg.controller.n_nodes, 10))
+            self._zmap = np.vstack((np.zeros(10), np.ones(10)))
         else:
             self._centres = self.ctrl.centres
+            self._zmap = np.vstack((self.ctrl.z_offset, self.ctrl.z_scale))
 
     def _fast_chunk(self, k0, k1, ref, rows, pert):
         """Returns (steps done, reason or "", t_diverged)."""
@@ -345,7 +347,7 @@ class Simulation:
         k_new, code = fk.run_chunk(k0, k1, dt_c, sim.control_every, fk.MJ_STEP, self.model._address,
                                    data._address, data.warning.number, self.bad_qacc, data.qpos,
                                    data.qvel, self._qadr64, self._vadr64, data.ctrl, self.act,
-                                   data.qfrc_applied, ref, self._gains, self._centres, self._fstate,
+                                   data.qfrc_applied, ref, self._gains, self._centres, self._zmap, self._fstate,
                                    self._ptrue, rows, self._work, pert, self._pgains, pt.mbuf, pt.tbuf,
                                    pt.lag, self._bgains, self._pnom)
         if code == fk.OK:
