@@ -29,7 +29,7 @@ def test_report_written_with_figures(report):
 
 
 def test_report_numbers_come_from_the_logs(report):
-    saved = json.loads((report / "report.json").read_text())
+    saved = json.loads((report / "report.json").read_text())["runs"]
     text = (report / "REPORT.md").read_text()
     for run in plan(quick=True):
         log = read_log(report / run.name / "log.mcap")
@@ -39,6 +39,8 @@ def test_report_numbers_come_from_the_logs(report):
                 assert saved[run.name][k] == pytest.approx(m[k], rel=0, abs=0)
         # the runs table shows this log's torque range
         assert f"[{_f(m['tau_min'])}, {_f(m['tau_max'])}]" in text
+        if run.horizon == "long":  # thinned: the metrics still count every control step
+            assert len(log["/state"]["t"]) < m["n_steps"]
     lit = log_metrics(read_log(report / "manipulator-paper-literal" / "log.mcap"))
     assert lit["diverged"] and f"diverged at {_f(lit['t_diverged'], ' s')}" in text
 
@@ -48,3 +50,20 @@ def test_report_reuses_finished_runs(report, capsys):
     assert main(["report", "--out", str(report), "--quick", "--no-progress"]) == 0
     after = {p: p.stat().st_mtime_ns for p in report.glob("*/log.mcap")}
     assert before == after
+
+
+def test_report_has_the_long_horizon_rows_and_tolerances(report):
+    text = (report / "REPORT.md").read_text()
+    assert "all closed-loop signals are bounded, over 1 h" in text and "q2 tracks q2d, over 1 h" in text
+    assert "about 7 cm in 6.6 s (+-15 %)" in text and "about [-20, 50] N m (+-15 %)" in text
+    assert "**The NN claim:** no:" in text and "Lyapunov exponent" in text
+    assert (report / "figures" / "nn_chi.png").is_file()
+    extras = json.loads((report / "report.json").read_text())["extras"]
+    assert extras["nn"]["ratio"] > 0.3 and extras["lyapunov"]["exponent"] is not None
+
+
+def test_about_is_fifteen_percent():
+    from umsnn_mj.viz.report import about
+
+    assert about(0.0804, 0.07) and about(0.0596, 0.07)
+    assert not about(0.0807, 0.07) and not about(0.0593, 0.07) and not about(None, 0.07)
