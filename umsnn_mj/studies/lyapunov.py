@@ -424,8 +424,9 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "cart", "steer",
-                                       "mechanism", "figure"))
+    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "robust", "cart",
+                                       "steer", "mechanism", "figure"))
+    ap.add_argument("--candidate", default="tau_n_max10+wrap", help="for 'robust': a CANDIDATES name")
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--workers", type=int, default=2)
@@ -476,6 +477,14 @@ def main(argv=None) -> int:
                  for name, ov in CANDIDATES.items() for e in EPS_SIGNED]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
+    if a.what == "robust":  # one candidate beyond the nine perturbations of the comparison
+        dur = a.duration or 3600.0
+        ov = [f"sim.duration={dur}", *CANDIDATES[a.candidate], *a.overrides]
+        cases = [dict(name=f"robust_{a.candidate}_{lab}", plant="manipulator", preset="default",
+                      overrides=ov + extra, eps=e, where=where)
+                 for lab, extra, e, where in ROBUST]
+        run_cases(cases, workers=a.workers, out=a.out)
+        return 0
     if a.what == "mechanism":
         res = {f"{dt:g}": mechanism(dt=dt, duration=d) for dt, d in ((1e-3, 345.0), (5e-4, 600.0))}
         (a.out / "mechanism.json").write_text(json.dumps(res, indent=1))
@@ -517,6 +526,20 @@ CANDIDATES = {  # the printed law itself is the "torque" command's default prese
     "tau_n_max10+wrap": ["controller.tau_n_max=10", "controller.wrap_qn=true"],
     "tau_n_max40+wrap": ["controller.tau_n_max=40", "controller.wrap_qn=true"],
 }
+
+
+# Beyond the comparison's perturbations: the plant started off (the same q2d for every eps),
+# larger offsets, the finer time step, and model error in MuJoCo only (label, overrides, eps, where).
+ROBUST = [
+    ("plant_p1e-5", [], 1e-5, "plant"), ("plant_m1e-5", [], -1e-5, "plant"),
+    ("plant_p1e-3", [], 1e-3, "plant"), ("plant_m1e-3", [], -1e-3, "plant"),
+    ("ref_p1e-2", [], 1e-2, "reference"), ("ref_m1e-2", [], -1e-2, "reference"),
+    ("ref_p1e-1", [], 1e-1, "reference"), ("ref_m1e-1", [], -1e-1, "reference"),
+    ("dt5e-4", ["sim.timestep=5e-4"], 0.0, "reference"),
+    ("lc2_p1pct", ["model_error_pct.lc2=1"], 0.0, "reference"),
+    ("lc2_m1pct", ["model_error_pct.lc2=-1"], 0.0, "reference"),
+    ("m2_p5pct", ["model_error_pct.m2=5"], 0.0, "reference"),
+]
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ def _departure(out: Path, files: list) -> None:
     import matplotlib.cm as cm
 
     path = out / "departure.png"
-    with _figure(path, 2, 2, figsize=(13, 9), sharex=True, sharey=True) as (fig, axes):
+    with _figure(path, 2, 2, figsize=(13, 9), sharey=True) as (fig, axes):
         for col, dt in enumerate(dts):
             ref = _cases(out, f"departure_dt{dt}_eps*.json")
             plant = _cases(out, f"departure_plant_dt{dt}_eps*.json")
@@ -89,6 +89,7 @@ def _departure(out: Path, files: list) -> None:
                 ax.semilogy(tt, 1e-8 * np.exp(lam * (tt - 20)), "r--", lw=1.5,
                             label=f"slope {lam:.3f}/s (Benettin, 1 h)")
             ax.set_title("closed loop, plant started eps off: |q2(eps) - q2(0)| (sampled each s)")
+            ax.set_xlim(0, 620)
             ax.set_xlabel("t (s)")
             ax.set_ylabel("rad")
             ax.legend(fontsize=7, ncol=2)
@@ -144,8 +145,11 @@ def _cand_name(d: dict) -> str:
 
 
 def _candidate_cases(out: Path) -> tuple[list[dict], list[str]]:
+    from umsnn_mj.studies.lyapunov import CANDIDATES
+
     cs = _cases(out, "torque_default_*.json") + _cases(out, "cand_*.json")
-    return cs, list(dict.fromkeys(_cand_name(d) for d in cs))
+    have = {_cand_name(d) for d in cs}
+    return cs, [n for n in ("printed", *CANDIDATES) if n in have]
 
 
 def _candidates(out: Path, files: list) -> None:
@@ -177,7 +181,7 @@ def _candidates(out: Path, files: list) -> None:
     files.append(path)
 
 
-def _q2_hour(out: Path, files: list, name: str = "tau_n_max10") -> None:
+def _q2_hour(out: Path, files: list, name: str = "tau_n_max40+wrap") -> None:
     cs = _cases(out, f"cand_{name}_eps*.json")
     if not cs:
         return
@@ -223,7 +227,7 @@ def _cart(out: Path, files: list) -> None:
     files.append(path)
 
 
-def make_figures(out: Path, *, q2_candidate: str = "tau_n_max10") -> list[Path]:
+def make_figures(out: Path, *, q2_candidate: str = "tau_n_max40+wrap") -> list[Path]:
     out = Path(out)
     files: list[Path] = []
     for f in (_departure, _lyapunov, _torque, _candidates, _cart):
@@ -371,7 +375,63 @@ def candidate_table(out: Path) -> str:
 def write_tables(out: Path) -> Path:
     out = Path(out)
     parts = ["## Departure and growth rate\n", departure_tables(out), "\n## First |tau| > 60 N m\n",
-             torque_table(out), "\n## Candidates\n", candidate_table(out)]
+             torque_table(out), "\n## Candidates\n", candidate_table(out),
+             "\n## Robustness of chosen candidates\n", robust_table(out), "\n## Cart\n", cart_table(out)]
     path = out / "TABLES.md"
     path.write_text("\n".join(parts) + "\n")
     return path
+
+
+def cart_table(out: Path) -> str:
+    """|x - x_d| at a few times; power-law and exponential fits of its growth over t >= 3 s
+    (after the first stroke): a neutral passive coordinate drifts linearly (log-log slope ~ 1)."""
+    cs = _cases(out, "cart_*.json")
+    if not cs:
+        return ""
+    times = (1.0, 2.2, 4.9, 7.6, 10.3, 15.7, 21.1, 26.5, 29.2)
+    lines = ["| run | " + " | ".join(f"{t:g} s" for t in times) +
+             " | log-log slope (R^2) | exp rate 1/s (R^2) | travel x(end) - x(0) | x_d travel |",
+             "|---|" + "---|" * (len(times) + 4)]
+    base = next((d for d in cs if d["case"]["eps"] == 0), None)
+    for d in cs:
+        s = d["series"]
+        t, e = s["t"], s["q2err"]
+        cells = [_fmt(e[min(len(e) - 1, int(round(tt / 0.1)) - 1)], ".3g") for tt in times]
+        m = (t >= 3.0) & (e > 0)
+        lt, le = np.log(t[m]), np.log(e[m])
+        p1 = np.polyfit(lt, le, 1)
+        r1 = 1 - np.var(le - np.polyval(p1, lt)) / np.var(le)
+        p2 = np.polyfit(t[m], le, 1)
+        r2 = 1 - np.var(le - np.polyval(p2, t[m])) / np.var(le)
+        travel = float(s["q2"][-1] - s["q2"][0])
+        travel_d = float(s["q2d"][-1] - s["q2d"][0])
+        name = f"{d['case'].get('where', 'reference')} eps = {d['case']['eps']:g} m"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {p1[0]:.2f} ({r1:.2f}) | {p2[0]:.3f} ({r2:.2f}) | "
+                     f"{100 * travel:.2f} cm | {100 * travel_d:.2f} cm |")
+    if base is not None:
+        for d in cs:
+            if d is base:
+                continue
+            n = min(len(d["series"]["q2"]), len(base["series"]["q2"]))
+            sep = d["series"]["q2"][:n] - base["series"]["q2"][:n]
+            idx = [min(n - 1, int(round(tt / 0.1)) - 1) for tt in times]
+            lines.append(f"\nSeparation x(eps) - x(0) of the plant (eps = {d['case']['eps']:g} m at t = 0): "
+                         + ", ".join(f"{times[i]:g} s: {sep[j]:.3g}" for i, j in enumerate(idx)) + " m")
+    return "\n".join(lines)
+
+
+def robust_table(out: Path) -> str:
+    cs = sorted((load_case(f) for f in glob.glob(str(out / "robust_*.json"))), key=lambda d: d["case"]["name"])
+    if not cs:
+        return ""
+    lines = ["| run | diverged (t) | max abs(tau) | t first abs(tau) > 60 | RMS q1 err t > 10 s | "
+             "max abs(q2 - q2d) unwrapped | wrapped, RMS t > 10 s | eta range | saturated steps | meets targets |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for d in cs:
+        s = d["summary"]
+        ok = (not s["diverged"] and s["t_end"] >= 3599.0 and s["max_tau"] <= 60.0 and s["rms_q1"] <= 1e-3)
+        lines.append(f"| {d['case']['name'][len('robust_'):]} | {('%.1f s' % s['t_end']) if s['diverged'] else 'no'} | "
+                     f"{s['max_tau']:.3g} | {_fmt(s['t_tau_over'], '.1f')} | {_fmt(s['rms_q1'], '.2e')} | "
+                     f"{s['max_q2']:.3g} | {_fmt(s.get('q2wrap_rms_late'), '.3g')} | [{s['eta_min']:.3g}, {s['eta_max']:.3g}] | "
+                     f"{_fmt(s.get('sat_frac'), '.2f')} | {'yes' if ok else 'no'} |")
+    return "\n".join(lines)
