@@ -65,12 +65,13 @@ def _departure(out: Path, files: list) -> None:
             for d in ref:
                 s, e = d["series"], d["case"]["eps"]
                 c = "k" if e == 0 else colour[e]
-                ax.semilogy(s["t"], s["q2err"], color=c, lw=1.2 if e == 0 else 0.8,
+                ax.semilogy(s["t"], s["q2err"], color=c, lw=1.6 if e == 0 else 0.8, zorder=3 if e else 4,
                             label=f"eps = {e:.0e}" if e else "eps = 0")
                 if d["summary"]["diverged"]:
                     ax.plot(s["t"][-1], s["q2err"][-1], "x", color=c, ms=8)
-            ax.set_title(f"dt = {dt} s: |q2 - q2d| (max per s), solid: closed loop;\n"
-                         "dotted: eq 51 alone, |q2d(eps) - q2d(0)|; x: diverged")
+            ax.set_title(f"dt = {dt} s. solid: closed loop, |q2 - q2d| max per s (x: diverged)\n"
+                         "dotted: eq 51 alone, |q2d(eps) - q2d(0)|", fontsize=10)
+            ax.set_xlim(0, 620)
             ax.set_ylabel("rad")
             ax.legend(fontsize=7, ncol=2)
             ax = axes[1, col]
