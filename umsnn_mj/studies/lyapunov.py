@@ -451,6 +451,25 @@ def main(argv=None) -> int:
                   f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
                   flush=True)
         (a.out / "benettin.json").write_text(json.dumps(res, indent=1))
+        # sensitivity of the estimate (1 ms): d0, renormalisation interval, the terms of eq 51, and
+        # a neutral linear case (q1d constant, no friction) that shows the estimator's floor
+        base = get_preset("manipulator", "default")
+        variants = {
+            "d0=1e-6": (base, dict(d0=1e-6)), "renorm=10 s": (base, dict(renorm=10.0)),
+            "d0=1e-10, renorm=0.1 s": (base, dict(d0=1e-10, renorm=0.1)),
+            "no friction in eq 51": (apply_overrides(base, ["reference.q2d_friction=false"]), {}),
+            "no disturbance in eq 51": (apply_overrides(base, ["reference.q2d_disturbance=false"]), {}),
+            "neither": (apply_overrides(base, ["reference.q2d_friction=false",
+                                               "reference.q2d_disturbance=false"]), {}),
+            "neutral: q1d constant, c2 = 0": (apply_overrides(base, ["reference.amplitude=0", "reference.ramp=0",
+                                                                      "params.c2=0", "q0=0,-0.09"]), {}),
+        }
+        var = {}
+        for name, (cfg, kw) in variants.items():
+            b = lyapunov_benettin(cfg, duration=dur, dt=1e-3, **kw)
+            var[name] = {"lambda": b["lambda"], "stderr_blocks": b["stderr_blocks"]}
+            print(f"{name}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s", flush=True)
+        (a.out / "benettin_variants.json").write_text(json.dumps(var, indent=1))
         return 0
     if a.what == "departure":  # |q2 - q2d| for eps 1e-9..1e-3, two time steps, both placements
         dur = a.duration or 600.0

@@ -377,7 +377,9 @@ def write_tables(out: Path) -> Path:
     out = Path(out)
     parts = ["## Departure and growth rate\n", departure_tables(out), "\n## First |tau| > 60 N m\n",
              torque_table(out), "\n## Candidates\n", candidate_table(out),
-             "\n## Robustness of chosen candidates\n", robust_table(out), "\n## Cart\n", cart_table(out)]
+             "\n## Robustness of chosen candidates\n", robust_table(out),
+             "\n## q2 over the hour\n", hour_q2_table(out), "\n", plant_separation_table(out),
+             "\n## Cart\n", cart_table(out)]
     path = out / "TABLES.md"
     path.write_text("\n".join(parts) + "\n")
     return path
@@ -435,4 +437,54 @@ def robust_table(out: Path) -> str:
                      f"{s['max_tau']:.3g} | {_fmt(s['t_tau_over'], '.1f')} | {_fmt(s['rms_q1'], '.2e')} | "
                      f"{s['max_q2']:.3g} | {_fmt(s.get('q2wrap_rms_late'), '.3g')} | [{s['eta_min']:.3g}, {s['eta_max']:.3g}] | "
                      f"{_fmt(s.get('sat_frac'), '.2f')} | {'yes' if ok else 'no'} |")
+    return "\n".join(lines)
+
+
+HOUR_TIMES = (10, 100, 300, 600, 1000, 1500, 2000, 3000, 3600)
+
+
+def plant_separation_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
+    """Over the hour, with a law that holds: the plant started eps off (robust plant_* runs)
+    against the unperturbed run (cand_<cand>_eps0): |q2(eps) - q2(0)|, whole turns between them
+    at 3600 s, the wrapped separation then, and the log slope of the separation over t > 1000 s."""
+    base_f = out / f"cand_{cand}_eps0.json"
+    rows = sorted(glob.glob(str(out / f"robust_{cand}_plant_*.json")))
+    if not base_f.exists() or not rows:
+        return ""
+    b = load_case(base_f)["series"]
+    lines = [f"candidate {cand}; |q2(eps) - q2(0)| (rad) at t, plant started eps off (same q2d(t))\n",
+             "| eps | " + " | ".join(f"{t} s" for t in HOUR_TIMES) + " | turns apart at 3600 s | wrapped at 3600 s | "
+             "slope of log sep, t > 1000 s (1/s) |", "|---|" + "---|" * (len(HOUR_TIMES) + 3)]
+    for f in rows:
+        d = load_case(f)
+        s = d["series"]
+        sep = np.abs(s["q2"] - b["q2"])
+        t = s["t"]
+        m = (t > 1000) & (sep > 0)
+        slope = np.polyfit(t[m], np.log(sep[m]), 1)[0] if m.sum() > 10 else float("nan")
+        turns = (s["q2"][-1] - b["q2"][-1]) / (2 * np.pi)
+        wrapped = abs(np.angle(np.exp(1j * (s["q2"][-1] - b["q2"][-1]))))
+        lines.append(f"| {d['case']['eps']:.0e} | " + " | ".join(_fmt(sep[t_ - 1]) for t_ in HOUR_TIMES)
+                     + f" | {turns:.2f} | {wrapped:.2g} | {slope:.4f} |")
+    return "\n".join(lines)
+
+
+def hour_q2_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
+    """What q2 does over the hour under a law that holds, per perturbation of the reference:
+    the plant's q2 against the unperturbed run, the reference's spread, the wrapped error late."""
+    cs = _cases(out, f"cand_{cand}_eps*.json")
+    b = next((d for d in cs if d["case"]["eps"] == 0), None)
+    if b is None:
+        return ""
+    b = b["series"]
+    lines = [f"candidate {cand}; the reference started eps below the plant\n",
+             "| eps | max_t abs(q2(eps) - q2(0)) plant | max_t abs(q2d(eps) - q2d(0)) reference | q2(3600) | q2d(3600) | "
+             "wrapped abs(q2 - q2d), t > 2600 s: median | max | fraction < 0.01 rad |", "|---|---|---|---|---|---|---|---|"]
+    for d in cs:
+        s = d["series"]
+        w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
+        late = s["t"] > 2600
+        lines.append(f"| {d['case']['eps']:.0e} | {np.abs(s['q2'] - b['q2']).max():.3g} | "
+                     f"{np.abs(s['q2d'] - b['q2d']).max():.3g} | {s['q2'][-1]:.1f} | {s['q2d'][-1]:.1f} | "
+                     f"{np.median(w[late]):.2g} | {w[late].max():.2g} | {np.mean(w[late] < 0.01):.2f} |")
     return "\n".join(lines)
