@@ -106,7 +106,9 @@ SWITCHES = [["controller.tau_n_max=0.02"], ["controller.eta_step=exact"], ["cont
 @pytest.mark.parametrize("extra", SWITCHES)
 def test_each_switch_acts_in_the_fast_cases(extra):
     """The switch cases above are not vacuous: each changes tau_n or eta within 0.4 s."""
-    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4", *extra[1:]])
+    # from the printed law (the default's long-horizon switches off), with the case's companions
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4", "controller.tau_n_max=0",
+                                                      "controller.wrap_qn=false", *extra[1:]])
     a, b = simulate(cfg, keep=True), simulate(apply_overrides(cfg, extra[:1]), keep=True)
     ch = [not np.array_equal(a.topics[tp][k], b.topics[tp][k])
           for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))]

@@ -149,12 +149,29 @@ def test_printed_reference_step_is_what_breaks_the_default():
 
 def test_nothing_in_the_law_steers_q2():
     """Deviation: tau_n acts through delta_c only. If q2d is not the zero-dynamics response
-    (here: eq 51 without the disturbance), q2 drifts and the loop eventually blows up."""
-    # on the paper's unlimited motor; the MJCF's +-100 N m clamp keeps the state bounded for the
-    # 8 s (the command still reaches 6.7e3 N m, measured) and the run is not called diverged
-    cfg = short("manipulator", "default", "reference.q2d_disturbance=false", "sim.motor_limit=false",
-                duration=8.0)
-    r = simulate(cfg, keep=True)
-    e2 = np.abs(r.topics["/errors"]["q_tilde"][:, 1])
-    assert e2.max() > 0.5  # rad; with the disturbance in q2d it stays below 0.06
-    assert r.diverged  # measured: |tau| > 1e4 N m at t = 4.97 s
+    (here: eq 51 without the disturbance), q2 drifts; the printed law then blows up, the
+    default's saturated tau_n stays bounded, and neither brings q2 back."""
+    # the printed law on the paper's unlimited motor (the MJCF's +-100 N m clamp keeps the state
+    # bounded for the 8 s: the command still reaches 6.7e3 N m, measured)
+    printed = short("manipulator", "default", "reference.q2d_disturbance=false", "sim.motor_limit=false",
+                    "controller.tau_n_max=0", "controller.wrap_qn=false", duration=8.0)
+    default = short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0)
+    for cfg in (printed, default):
+        r = simulate(cfg, keep=True)
+        e2 = np.abs(r.topics["/state"]["q"][:, 1] - r.topics["/reference"]["q_d"][:, 1])
+        assert e2.max() > 0.5  # rad; with the disturbance in q2d it stays below 0.06
+        if cfg is printed:
+            assert r.diverged  # measured: |tau| > 1e4 N m at t = 4.97 s
+        else:
+            assert not r.diverged and max(abs(r.metrics["tau_min"]), abs(r.metrics["tau_max"])) < 60
+
+
+def test_the_long_horizon_switches_leave_the_first_minute_alone():
+    """The default's tau_n saturation and wrapped q2 error act only once q2 has left q2d: over
+    60 s the run is the printed law's (only the arithmetic of tau_n's formula differs)."""
+    a = simulate(get_preset("manipulator"), keep=True)
+    b = simulate(apply_overrides(get_preset("manipulator"),
+                                 ["controller.tau_n_max=0", "controller.wrap_qn=false"]), keep=True)
+    # measured 1.4e-20 rad and 1.3e-14 N m: rounding of the two forms of tau_n
+    assert np.abs(a.topics["/state"]["q"] - b.topics["/state"]["q"]).max() < 1e-12
+    assert np.abs(a.topics["/control"]["tau"] - b.topics["/control"]["tau"]).max() < 1e-10

@@ -52,13 +52,23 @@ def manipulator_default() -> RunConfig:
       step at t = 0 on which the literal law diverges;
     * sgn() replaced by tanh(x / 0.05) in tau_n (less chattering; sgn stays a flag);
     * Y_c as derived from eq 22 (the printed one carries a stray overall minus sign);
-    * the projection labels of the proof of Corollary 1, not of eq (40e).
+    * the projection labels of the proof of Corollary 1, not of eq (40e);
+    * for runs longer than about 4 minutes (issue 9): tau_n's magnitude saturated at 40 N m,
+      tau_n = -sgn(delta_c) min(|delta_n| (|eta| + K2), 40), and the passive angle error taken
+      on the circle, q2_tilde = q2 - q2d wrapped into [-pi, pi) (``controller.tau_n_max``,
+      ``controller.wrap_qn``). The printed law diverges at 340 s (466 s with the MJCF's motor
+      limit): q2 follows its zero dynamics away from q2d, tau_n's gain |delta_n|(|eta| + K2) /
+      sign_eps outgrows the 1 ms loop, and once q2 has slipped whole turns against q2d the
+      collocated regressor (rho_n ~ -Lambda_n q2_tilde) does too. Neither switch alone holds
+      the hour on every perturbation of q2(0); together they do (umsnn_mj/studies/lyapunov.py).
+      Both act only once q2 has left q2d: over the first 60 s the run is the printed law's to
+      1.4e-20 rad in q and 1.3e-14 N m in tau (measured; tests/test_runner.py).
     q2d follows eq (51) with friction and the disturbance, as printed."""
     return RunConfig(
         plant="manipulator", preset="default",
         params=ManipulatorParams(gravity="horizontal"),
         controller=ControllerConfig(**ARM_GAINS, theorem=2, sign="tanh", sign_eps=0.05,
-                                    g_model=0.0, projection="proof"),
+                                    g_model=0.0, projection="proof", tau_n_max=40.0, wrap_qn=True),
         reference=ManipulatorReferenceConfig(ramp=3.0),
         sim=SimConfig(duration=60.0, timestep=1e-3),
         q0=(0.09, -0.09),

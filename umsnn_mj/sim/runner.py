@@ -294,10 +294,10 @@ class Simulation:
     def _account(self, chunk: Chunk) -> None:
         c = chunk.col
         q = c("/state", "q")
-        # the plant's true error (the law's own q_tilde differs when its measurements are perturbed)
-        error = q - c("/reference", "q_d") if self.perturb.p.any else c("/errors", "q_tilde")
-        self.metrics.update(chunk.k0, chunk.t, q, error, c("/control", "tau"), c("/nn", "chi"),
-                            c("/nn", "chi_hat"))
+        # the plant's own error q - q_d: the law's q_tilde differs when its measurements are
+        # perturbed or its passive error wrapped (controller.wrap_qn); otherwise it is the same
+        self.metrics.update(chunk.k0, chunk.t, q, q - c("/reference", "q_d"), c("/control", "tau"),
+                            c("/nn", "chi"), c("/nn", "chi_hat"))
 
     def result(self, *, stopped_by: str | None = None, error: str = "") -> Rollout:
         """The Rollout of the steps done so far."""

@@ -424,8 +424,9 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "cart", "steer",
-                                       "mechanism", "figure"))
+    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "robust", "cart",
+                                       "steer", "mechanism", "figure"))
+    ap.add_argument("--candidate", default="tau_n_max10+wrap", help="for 'robust': a CANDIDATES name")
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--workers", type=int, default=2)
@@ -450,6 +451,25 @@ def main(argv=None) -> int:
                   f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
                   flush=True)
         (a.out / "benettin.json").write_text(json.dumps(res, indent=1))
+        # sensitivity of the estimate (1 ms): d0, renormalisation interval, the terms of eq 51, and
+        # a neutral linear case (q1d constant, no friction) that shows the estimator's floor
+        base = get_preset("manipulator", "default")
+        variants = {
+            "d0=1e-6": (base, dict(d0=1e-6)), "renorm=10 s": (base, dict(renorm=10.0)),
+            "d0=1e-10, renorm=0.1 s": (base, dict(d0=1e-10, renorm=0.1)),
+            "no friction in eq 51": (apply_overrides(base, ["reference.q2d_friction=false"]), {}),
+            "no disturbance in eq 51": (apply_overrides(base, ["reference.q2d_disturbance=false"]), {}),
+            "neither": (apply_overrides(base, ["reference.q2d_friction=false",
+                                               "reference.q2d_disturbance=false"]), {}),
+            "neutral: q1d constant, c2 = 0": (apply_overrides(base, ["reference.amplitude=0", "reference.ramp=0",
+                                                                      "params.c2=0", "q0=0,-0.09"]), {}),
+        }
+        var = {}
+        for name, (cfg, kw) in variants.items():
+            b = lyapunov_benettin(cfg, duration=dur, dt=1e-3, **kw)
+            var[name] = {"lambda": b["lambda"], "stderr_blocks": b["stderr_blocks"]}
+            print(f"{name}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s", flush=True)
+        (a.out / "benettin_variants.json").write_text(json.dumps(var, indent=1))
         return 0
     if a.what == "departure":  # |q2 - q2d| for eps 1e-9..1e-3, two time steps, both placements
         dur = a.duration or 600.0
@@ -474,6 +494,14 @@ def main(argv=None) -> int:
         cases = [dict(name=f"cand_{name}_eps{_eps_name(e)}", plant="manipulator", preset="default",
                       overrides=[f"sim.duration={dur}", *ov, *a.overrides], eps=e)
                  for name, ov in CANDIDATES.items() for e in EPS_SIGNED]
+        run_cases(cases, workers=a.workers, out=a.out)
+        return 0
+    if a.what == "robust":  # one candidate beyond the nine perturbations of the comparison
+        dur = a.duration or 3600.0
+        ov = [f"sim.duration={dur}", *CANDIDATES[a.candidate], *a.overrides]
+        cases = [dict(name=f"robust_{a.candidate}_{lab}", plant="manipulator", preset="default",
+                      overrides=ov + extra, eps=e, where=where)
+                 for lab, extra, e, where in ROBUST]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "mechanism":
@@ -517,6 +545,20 @@ CANDIDATES = {  # the printed law itself is the "torque" command's default prese
     "tau_n_max10+wrap": ["controller.tau_n_max=10", "controller.wrap_qn=true"],
     "tau_n_max40+wrap": ["controller.tau_n_max=40", "controller.wrap_qn=true"],
 }
+
+
+# Beyond the comparison's perturbations: the plant started off (the same q2d for every eps),
+# larger offsets, the finer time step, and model error in MuJoCo only (label, overrides, eps, where).
+ROBUST = [
+    ("plant_p1e-5", [], 1e-5, "plant"), ("plant_m1e-5", [], -1e-5, "plant"),
+    ("plant_p1e-3", [], 1e-3, "plant"), ("plant_m1e-3", [], -1e-3, "plant"),
+    ("ref_p1e-2", [], 1e-2, "reference"), ("ref_m1e-2", [], -1e-2, "reference"),
+    ("ref_p1e-1", [], 1e-1, "reference"), ("ref_m1e-1", [], -1e-1, "reference"),
+    ("dt5e-4", ["sim.timestep=5e-4"], 0.0, "reference"),
+    ("lc2_p1pct", ["model_error_pct.lc2=1"], 0.0, "reference"),
+    ("lc2_m1pct", ["model_error_pct.lc2=-1"], 0.0, "reference"),
+    ("m2_p5pct", ["model_error_pct.m2=5"], 0.0, "reference"),
+]
 
 
 if __name__ == "__main__":
