@@ -14,9 +14,9 @@ after a warm-up (numba's compiled step loads from its cache), best of ``repeats`
   (its writer thread drained and the file closed).
 
 Then, per plant, two real ``umsnn-mj run`` processes, a short and a long one: peak RSS
-(the kernel's ``ru_maxrss`` of the child), the time from the command's start to its
-first control step (from the run's timing.json), and the log's bytes per simulated
-second at the default rate.
+(the run's own VmHWM, from its timing.json), the time from the command's start to its
+first control step (from the same file), and the log's bytes per simulated second at the
+default rate.
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def _replay(cfg, model, r) -> float:
     return time.perf_counter() - t0
 
 
-def bench_plant(plant: str, *, steps: int = 50_000, repeats: int = 3, fast: bool = True) -> dict:
+def bench_plant(plant: str, *, steps: int = 300_000, repeats: int = 3, fast: bool = True) -> dict:
     cfg = get_preset(plant)
     cfg = apply_overrides(cfg, [f"sim.duration={steps * cfg.sim.timestep}"])
     model, xml = build_model(cfg, return_xml=True)
@@ -136,6 +136,8 @@ def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
         if os.path.isdir(run_dir):
             timing = json.load(open(os.path.join(run_dir, "timing.json")))
             res["first_step_s"] = timing["first_step_after_start_s"]
+            if timing.get("peak_rss_mb") is not None:  # the run's own VmHWM (ru_maxrss counts
+                res["peak_rss_mb"] = timing["peak_rss_mb"]  # the forking parent's image too)
             res["log_bytes"] = os.path.getsize(os.path.join(run_dir, "log.mcap"))
             res["log_bytes_per_s"] = res["log_bytes"] / duration
             res["diverged"] = json.load(open(os.path.join(run_dir, "metrics.json")))["diverged"]
@@ -145,7 +147,7 @@ def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
 DURATIONS = {"manipulator": (10.0, 300.0), "vibro-cart": (1.0, 20.0)}  # s: short, long
 
 
-def bench_cli(*, steps: int = 50_000, plain: bool = False, processes: bool = True,
+def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = True,
               long: dict | None = None) -> int:
     rows = [bench_plant(p, steps=steps) for p in ("manipulator", "vibro-cart")]
     if plain:
@@ -153,17 +155,17 @@ def bench_cli(*, steps: int = 50_000, plain: bool = False, processes: bool = Tru
                  for p in ("manipulator", "vibro-cart")]
     print("cost per physics step (best of 3), and ratio to bare mj_step at rest "
           "[ratio to the replayed physics in brackets]")
-    print(f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>10}{'loop':>16}{'loop+log full':>20}"
-          f"{'loop+log 1 kHz':>20}")
+    print(f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>11}{'loop':>18}{'loop+log full':>21}"
+          f"{'loop+log 1 kHz':>21}")
     for r in rows:
         def cell(k):
             if f"{k}_us" not in r:
                 return "-"
             rep = f" [{r[f'ratio_{k}_replay']:.2f}]" if f"ratio_{k}_replay" in r else ""
-            return f"{r[f'{k}_us']:.2f} {r[f'ratio_{k}']:.2f}x{rep}"
+            return f"{r[f'{k}_us']:.2f} us {r[f'ratio_{k}']:.2f}x{rep}"
+        replay = f"{r['replay_us']:.2f} us" if "replay_us" in r else "-"
         print(f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
-              f"{(str(round(r['replay_us'], 2)) + ' us') if 'replay_us' in r else '-':>10}"
-              f"{cell('loop'):>16}{cell('full'):>20}{cell('default'):>20}")
+              f"{replay:>11}{cell('loop'):>18}{cell('full'):>21}{cell('default'):>21}")
     print("targets (issue 8): arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
     if processes:
         long = long or {}

@@ -80,7 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true",
                    help="with --live: pace the run to wall-clock time (otherwise it never waits)")
     p = sub.add_parser("bench", help="step cost vs bare mj_step, whole runs' memory and start-up, sweeps")
-    p.add_argument("--steps", type=int, default=50_000, help="physics steps per measurement")
+    p.add_argument("--steps", type=int, default=300_000,
+                   help="physics steps per measurement (long enough that the log writer's final "
+                        "drain is small beside the run)")
     p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
     p.add_argument("--no-runs", action="store_true",
                    help="skip the whole-run lines (peak RSS, time to first step, log size)")

@@ -419,10 +419,23 @@ def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_s
     return final, rollout, metrics
 
 
+def peak_rss_mb() -> float | None:
+    """This process's peak resident memory (VmHWM, Linux /proc; None elsewhere), in MB. Unlike
+    ru_maxrss, it is the process's own, not the image of the parent it was forked from."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def _timing(sim: Simulation, t_start: float, age: float | None) -> dict:
     """Wall-clock figures of this execution (they vary from run to run; nothing else does)."""
     first = sim.first_step_wall
-    return {"first_step_after_start_s": (first - t_start + age) if first and age is not None else None,
+    return {"peak_rss_mb": peak_rss_mb(), "first_step_after_start_s": (first - t_start + age) if first and age is not None else None,
             "first_step_after_run_to_dir_s": (first - t_start) if first else None,
             "loop_s": sim.loop_seconds, "total_s": time.time() - t_start, "fast": sim.fast,
             "steps": sim.k, "steps_per_s": sim.k / sim.loop_seconds if sim.loop_seconds else None}

@@ -563,6 +563,7 @@ def bench_sweep(n_rollouts: int | None = None, duration: float = 20.0, *, plant:
     raw = {"name": "bench", "plant": plant, "duration": duration,
            "grid": {"controller.K1": [2.0 + 1e-6 * i for i in range(n)]}}
     spec = parse_spec(raw, source="bench")
+    _warm_up(plant)  # this process first: both timings then start from the same warm parent
     res = {}
     for w in sorted({1, nw}):
         start = _pool_start(w, plant)
