@@ -36,7 +36,7 @@ DEVIATIONS = {
         "tanh instead of sgn": ["controller.sign=sgn"],
         "Y_c sign as derived": ["controller.regressor_sign=-1"],
         "projection labels of the proof": ["controller.projection=printed"],
-        "tau_n saturated at 10 N m (long horizon)": ["controller.tau_n_max=0"],
+        "tau_n saturated at 40 N m (long horizon)": ["controller.tau_n_max=0"],
         "q2 error wrapped on the circle (long horizon)": ["controller.wrap_qn=false"],
         "motor limited to +-100 N m (the MJCF's)": ["sim.motor_limit=false"],
     },
@@ -168,7 +168,8 @@ def _claims() -> list[Claim]:
 
     def bounded(m):
         return diverged_or(m, f"|tau| <= {_f(max(abs(m['tau_min']), abs(m['tau_max'])))} N m over "
-                              f"{m['t_end']:.4g} s; first |tau| > 60 N m: {_f(m.get('t_tau_alarm'), ' s')}")
+                              f"{m['t_end']:.4g} s; first |tau| > 60 N m: "
+                              + ("never" if m.get("t_tau_alarm") is None else f"{m['t_tau_alarm']:.4g} s"))
 
     def q2(m):
         return diverged_or(m, f"max |q2 - q2d| after {m['settle_time']:g} s: {_f(m['max_q2'], ' rad')} "
