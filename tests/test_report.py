@@ -57,7 +57,9 @@ def test_report_has_the_long_horizon_rows_and_tolerances(report):
     assert "all closed-loop signals are bounded, over 1 h" in text and "q2 tracks q2d, over 1 h" in text
     assert "about 7 cm in 6.6 s (+-15 %)" in text and "about [-20, 50] N m (+-15 %)" in text
     assert "**The NN claim:** no:" in text and "Lyapunov exponent" in text
-    assert (report / "figures" / "nn_chi.png").is_file()
+    for name in ("nn_chi.png", "lyapunov.png", "manipulator_hour.png"):
+        assert (report / "figures" / name).is_file(), name
+        assert f"figures/{name}" in text, name
     extras = json.loads((report / "report.json").read_text())["extras"]
     assert extras["nn"]["ratio"] > 0.3 and extras["lyapunov"]["exponent"] is not None
 
