@@ -8,7 +8,7 @@ from :func:`umsnn_mj.log.proto.file_descriptor_set`, exactly the log's) and, wit
 encoded exactly like the log (:class:`umsnn_mj.log.proto.TopicCodec`), each message
 stamped with its simulated time in ns (the log's ``log_time``).
 
-Rates (defaults, see NOTES for the measurements behind them):
+Rates (defaults, and the measurements behind them):
 
 * numeric topics at ``rate_hz`` = 50 Hz of simulated time: the first sample of every
   20 ms. In 20 s default runs of both plants, at least 99.8 % of the power of q, tau

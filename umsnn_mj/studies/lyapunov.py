@@ -20,7 +20,11 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
 ``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
-writes ``.npz``/``.json`` files to DIR and the figures from them (commands in FINDINGS.md).
+writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
+measured: README, "Long horizons"). ``candidates`` and ``robust`` start every candidate from the
+printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
+``examples/long_horizon.toml`` does, and so does ``torque`` (the printed law of the default and
+theorem1 presets: when its torque first leaves 60 N m).
 """
 
 from __future__ import annotations
@@ -389,7 +393,7 @@ def run_cases(cases: list[dict], *, workers: int = 2, out: Path | None = None, t
                 s = res["summary"]
                 print(f"{cases[i]['name']}: diverged={s['diverged']} t_end={s['t_end']:.1f} "
                       f"t_tau>60={s['t_tau_over']} max|tau|={s['max_tau']:.3g} "
-                      f"rms_q1={s['rms_q1']:.3g} max|q2-q2d|={s['max_q2']:.3g} "
+                      f"rms_q1={'-' if s['rms_q1'] is None else format(s['rms_q1'], '.3g')} max|q2-q2d|={s['max_q2']:.3g} "
                       f"wall={s['wall_s']:.0f}s", flush=True)
     return results
 
@@ -426,7 +430,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
     ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "robust", "cart",
                                        "steer", "mechanism", "figure"))
-    ap.add_argument("--candidate", default="tau_n_max10+wrap", help="for 'robust': a CANDIDATES name")
+    ap.add_argument("--candidate", default="tau_n_max40+wrap", choices=sorted(CANDIDATES),
+                    help="for 'robust': a CANDIDATES name (default: the default preset's)")
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--workers", type=int, default=2)
@@ -482,23 +487,23 @@ def main(argv=None) -> int:
                   for dt in (1e-3, 5e-4) for e in EPS_DEPARTURE]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
-    if a.what == "torque":  # first |tau| > 60 per preset, 9 signed perturbations
+    if a.what == "torque":  # first |tau| > 60 per preset's printed law, 9 signed perturbations
         dur = a.duration or 3600.0
         cases = [dict(name=f"torque_{pre}_eps{_eps_name(e)}", plant="manipulator", preset=pre,
-                      overrides=[f"sim.duration={dur}", *a.overrides], eps=e)
+                      overrides=[f"sim.duration={dur}", *PRINTED, *a.overrides], eps=e)
                  for pre in ("default", "theorem1") for e in EPS_SIGNED]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "candidates":
         dur = a.duration or 3600.0
         cases = [dict(name=f"cand_{name}_eps{_eps_name(e)}", plant="manipulator", preset="default",
-                      overrides=[f"sim.duration={dur}", *ov, *a.overrides], eps=e)
+                      overrides=[f"sim.duration={dur}", *PRINTED, *ov, *a.overrides], eps=e)
                  for name, ov in CANDIDATES.items() for e in EPS_SIGNED]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "robust":  # one candidate beyond the nine perturbations of the comparison
         dur = a.duration or 3600.0
-        ov = [f"sim.duration={dur}", *CANDIDATES[a.candidate], *a.overrides]
+        ov = [f"sim.duration={dur}", *PRINTED, *CANDIDATES[a.candidate], *a.overrides]
         cases = [dict(name=f"robust_{a.candidate}_{lab}", plant="manipulator", preset="default",
                       overrides=ov + extra, eps=e, where=where)
                  for lab, extra, e, where in ROBUST]
@@ -514,8 +519,8 @@ def main(argv=None) -> int:
         (a.out / "steer.json").write_text(json.dumps(ev, indent=1))
         print(json.dumps(ev, indent=1))
         return 0
-    if a.what == "cart":  # 10 cycles of the default stroke: 2.2 s lead-in + 10 x 2.7 s
-        dur = a.duration or 29.2
+    if a.what == "cart":  # 10 cycles of the default reference (6.6 s each)
+        dur = a.duration or 66.0
         cases = [dict(name=f"cart_{where}_eps{_eps_name(e)}", plant="vibro-cart", preset="default",
                       overrides=[f"sim.duration={dur}", *a.overrides], eps=e, where=where, every=0.1,
                       settle=1.0)
@@ -529,7 +534,11 @@ def main(argv=None) -> int:
     return 0
 
 
-# Candidate deviations from the printed law (controller switches; adaptive.py docstring).
+# The printed law: the default preset with its two long-horizon switches off.
+PRINTED = ["controller.tau_n_max=0", "controller.wrap_qn=false"]
+
+# Candidate deviations from the printed law (controller switches; adaptive.py docstring), each
+# applied on top of PRINTED.
 CANDIDATES = {  # the printed law itself is the "torque" command's default preset runs
     "tau_n_max10": ["controller.tau_n_max=10"],
     "tau_n_max40": ["controller.tau_n_max=40"],
