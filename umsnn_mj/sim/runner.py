@@ -201,7 +201,8 @@ class Simulation:
     """One closed-loop run of ``cfg``, stepped chunk by chunk (see the module docstring).
 
     ``fast`` (default: on) runs the compiled loop of :mod:`umsnn_mj.control.fast` (the
-    paper's law and the baselines); ``fast=False`` the readable controller objects.
+    paper's law and the baselines); ``fast=False`` the readable controller objects, which
+    is also what a law without a compiled step (not in ``fast.LAW_CODE``) runs on.
     Both give the same trajectory (tests/test_fast.py). ``model`` overrides the
     compiled model. :meth:`run` steps to the end; after an exception raised inside it,
     :meth:`result` still describes the steps done (metrics up to the last whole chunk).
@@ -215,6 +216,8 @@ class Simulation:
             from umsnn_mj.control import fast as fk
 
             if fk.MJ_STEP is None:  # no C mj_step to call from the compiled loop
+                fast = False
+            elif cfg.law not in fk.LAW_CODE:  # a law with no compiled step: its readable object
                 fast = False
         self.cfg, self.sim, self.fast, self.plant = cfg, cfg.sim, bool(fast), plant
         self.model = model if model is not None else build_model(cfg)
