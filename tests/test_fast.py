@@ -113,3 +113,18 @@ def test_each_switch_acts_in_the_fast_cases(extra):
     ch = [not np.array_equal(a.topics[tp][k], b.topics[tp][k])
           for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))]
     assert any(ch)
+
+
+def test_a_law_without_compiled_step_runs_readable(monkeypatch):
+    """A law the compiled loop does not know (a user's new law) falls back to its readable
+    object, and gives what the readable path gives."""
+    from umsnn_mj.control import fast as fk
+    from umsnn_mj.sim.runner import Simulation
+
+    cfg = apply_overrides(get_preset("manipulator", "default"), ["law=pd", "sim.duration=0.05"])
+    monkeypatch.setattr(fk, "LAW_CODE", {k: v for k, v in fk.LAW_CODE.items() if k != "pd"})
+    assert Simulation(cfg).fast is False
+    a = simulate(cfg, keep=True)
+    b = simulate(cfg, fast=False, keep=True)
+    assert a.n_steps == 50
+    np.testing.assert_array_equal(a.topics["/state"]["q"], b.topics["/state"]["q"])
