@@ -129,6 +129,43 @@ def check_state(qpos, qvel, qadr, vadr, state_max):
 C_Q, C_REF, C_ERR, C_TAU, C_TAU_APPLIED, C_ALPHA = 1, 5, 11, 17, 21, 22
 
 
+@numba.njit(cache=True, nogil=True)
+def _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, tau_c, tau_n, xi):
+    """Columns 0-20 of a record row (runner.layout): t, /state, /reference, /errors, /control."""
+    r[0] = t
+    r[1], r[2], r[3], r[4] = ytrue[0], ytrue[1], ytrue[2], ytrue[3]
+    for i in range(6):
+        r[5 + i] = ref[i]
+    r[11], r[12], r[13], r[14], r[15], r[16] = qt[0], qt[1], qdt[0], qdt[1], delta[0], delta[1]
+    r[17], r[18], r[19], r[20] = tau, tau_c, tau_n, xi
+
+
+@numba.njit(cache=True, nogil=True)
+def _record_tail(r, na, chi, chi_hat, g, p, t):
+    """The /nn columns and the disturbance tau_d(t) (the runner applies -tau_d through
+    qfrc_applied) of a record row."""
+    td0 = 0.0
+    td1 = 0.0
+    if g[G_DIST] > 0.5:
+        s = np.sin(p[-1] * t)
+        td0 = p[-3] * s
+        td1 = p[-2] * s
+    r[C_ALPHA + 3 + na] = chi
+    r[C_ALPHA + 4 + na] = chi_hat
+    r[C_ALPHA + 5 + na] = td0
+    r[C_ALPHA + 6 + na] = td1
+
+
+@numba.njit(cache=True, nogil=True)
+def _verdict(tau, g):
+    """OK, or why the command stops the run (non-finite, beyond tau_max)."""
+    if not np.isfinite(tau):
+        return NONFINITE_TAU
+    if abs(tau) > g[G_TAU_MAX]:
+        return TAU_BOUND
+    return OK
+
+
 def work_size(n_alpha: int, n_nodes: int) -> int:
     """Length of the scratch array control_step works in (no allocation per step)."""
     return max(32 + n_alpha + n_nodes, 28)
@@ -261,20 +298,8 @@ def control_step(t, y, ytrue, ref, g, centres, zmap, st, p, r, w):
                 W[j] *= sc
     st[0] = eta_new
     st[1] = kappa + dt * d_kappa
-    # the disturbance tau_d(t) (the runner applies -tau_d through qfrc_applied)
-    td0 = 0.0
-    td1 = 0.0
-    if g[G_DIST] > 0.5:
-        s = np.sin(p[-1] * t)
-        td0 = p[-3] * s
-        td1 = p[-2] * s
     # record (layout of runner.layout)
-    r[0] = t
-    r[1], r[2], r[3], r[4] = ytrue[0], ytrue[1], ytrue[2], ytrue[3]
-    for i in range(6):
-        r[5 + i] = ref[i]
-    r[11], r[12], r[13], r[14], r[15], r[16] = qt[0], qt[1], qdt[0], qdt[1], delta[0], delta[1]
-    r[17], r[18], r[19], r[20] = tau, tau_c, tau_n, xi
+    _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, tau_c, tau_n, xi)
     ww = 0.0
     for j in range(nk):
         ww += W[j] * W[j]
@@ -283,15 +308,8 @@ def control_step(t, y, ytrue, ref, g, centres, zmap, st, p, r, w):
     r[C_ALPHA + na] = np.sqrt(ww)
     r[C_ALPHA + 1 + na] = st[0]
     r[C_ALPHA + 2 + na] = st[1]
-    r[C_ALPHA + 3 + na] = _chi(plant, q, qd, rho, rhod, p)
-    r[C_ALPHA + 4 + na] = chi_hat
-    r[C_ALPHA + 5 + na] = td0
-    r[C_ALPHA + 6 + na] = td1
-    if not np.isfinite(tau):
-        return NONFINITE_TAU
-    if abs(tau) > g[G_TAU_MAX]:
-        return TAU_BOUND
-    return OK
+    _record_tail(r, na, _chi(plant, q, qd, rho, rhod, p), chi_hat, g, p, t)
+    return _verdict(tau, g)
 
 
 # the baselines (control.baselines): law code and gains in ``bg``
@@ -361,29 +379,11 @@ def baseline_step(t, y, ytrue, ref, g, bg, p, pn, r, w):
         _bias_terms(plant, q, qd, pn, Dh)
         v = ref[4] - kd * qdt[0] - kp * qt[0]
         tau = (Dh[0] - Dh[1] * Dh[2] / Dh[3]) * v + Dh[4] - Dh[1] * Dh[5] / Dh[3]
-    td0 = 0.0
-    td1 = 0.0
-    if g[G_DIST] > 0.5:
-        s = np.sin(p[-1] * t)
-        td0 = p[-3] * s
-        td1 = p[-2] * s
-    r[0] = t
-    r[1], r[2], r[3], r[4] = ytrue[0], ytrue[1], ytrue[2], ytrue[3]
-    for i in range(6):
-        r[5 + i] = ref[i]
-    r[11], r[12], r[13], r[14], r[15], r[16] = qt[0], qt[1], qdt[0], qdt[1], delta[0], delta[1]
-    r[17], r[18], r[19], r[20] = tau, tau, 0.0, 0.0
+    _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, tau, 0.0, 0.0)
     for i in range(na + 3):
         r[C_ALPHA + i] = 0.0  # alpha_hat, w_hat_norm, eta, kappa: a baseline does not adapt
-    r[C_ALPHA + 3 + na] = _chi(plant, q, qd, rho, rhod, p)
-    r[C_ALPHA + 4 + na] = 0.0
-    r[C_ALPHA + 5 + na] = td0
-    r[C_ALPHA + 6 + na] = td1
-    if not np.isfinite(tau):
-        return NONFINITE_TAU
-    if abs(tau) > g[G_TAU_MAX]:
-        return TAU_BOUND
-    return OK
+    _record_tail(r, na, _chi(plant, q, qd, rho, rhod, p), 0.0, g, p, t)
+    return _verdict(tau, g)
 
 
 # perturbation gains (sim.perturb.Perturbations.gains) and record rows (rows())
