@@ -155,8 +155,8 @@ def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = Tr
                  for p in ("manipulator", "vibro-cart")]
     print("cost per physics step (best of 3), and ratio to bare mj_step at rest "
           "[ratio to the replayed physics in brackets]")
-    print(f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>11}{'loop':>18}{'loop+log full':>21}"
-          f"{'loop+log 1 kHz':>21}")
+    print(f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>11}{'loop':>24}{'loop+log full':>24}"
+          f"{'loop+log 1 kHz':>24}")
     for r in rows:
         def cell(k):
             if f"{k}_us" not in r:
@@ -165,7 +165,7 @@ def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = Tr
             return f"{r[f'{k}_us']:.2f} us {r[f'ratio_{k}']:.2f}x{rep}"
         replay = f"{r['replay_us']:.2f} us" if "replay_us" in r else "-"
         print(f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
-              f"{replay:>11}{cell('loop'):>18}{cell('full'):>21}{cell('default'):>21}")
+              f"{replay:>11}{cell('loop'):>24}{cell('full'):>24}{cell('default'):>24}")
     print("targets (issue 8): arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
     if processes:
         long = long or {}
