@@ -25,6 +25,16 @@ def test_every_family_has_five_levels_and_eight_seeds(plant):
     assert all(abs(v) <= 20 for r in model for v in r["overrides"].values())
 
 
+def test_fewer_seeds_are_a_subset_of_more():
+    few, many = rb.plan("vibro-cart", ["paper", "pd"], seeds=3), rb.plan("vibro-cart", ["paper", "pd"])
+    key = lambda r: json.dumps(r, sort_keys=True)  # noqa: E731
+    assert {key(r) for r in few} < {key(r) for r in many}
+    assert max(r["seed"] for r in few) == 2
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ConfigError, match="seeds"):
+            rb.plan("manipulator", ["paper"], seeds=bad)
+
+
 def test_success_is_the_stated_task():
     ok = {"diverged": False, "rms_q1": 5e-3, "tau_min": -10.0, "tau_max": 59.0}
     assert rb.succeeded("manipulator", ok)

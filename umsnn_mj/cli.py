@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated: paper, theorem1, pd, computed-torque (default: all)")
     p.add_argument("--quick", action="store_true",
                    help="3 levels x 2 seeds, 20 s arm runs (into runs/robustness/<plant>-quick)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="seeds per level of a stochastic family (default 8, --quick 2); fewer seeds "
+                        "are a subset of more, so a later run with more reuses these rollouts")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
     p.add_argument("--workers", type=int, default=None, help="parallel rollouts (default: all cores)")
@@ -235,7 +238,7 @@ def _dispatch(args) -> int:
         laws = [x.strip() for x in args.laws.split(",") if x.strip()] if args.laws else None
         return robustness_cli(plant=args.plant, laws=laws, quick=args.quick, backend=args.backend,
                               address=args.address, workers=args.workers, out=args.out,
-                              progress=not args.no_progress, duration=args.duration)
+                              progress=not args.no_progress, duration=args.duration, seeds=args.seeds)
     if args.command == "summarize":
         from umsnn_mj.studies.sweep import summarize_cli
 

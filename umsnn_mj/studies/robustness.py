@@ -121,13 +121,21 @@ def overrides(plant: str, family: str, level, seed: int) -> dict:
     raise ConfigError(f"unknown family {family!r}")
 
 
-def plan(plant: str, laws, *, quick: bool = False, seeds: int = 8) -> list[dict]:
-    """Every rollout: law, family, level, seed and its overrides (the nominal run once per law)."""
+SEEDS = 8  # seeds per level of a stochastic family (--quick: 2)
+
+
+def plan(plant: str, laws, *, quick: bool = False, seeds: int | None = None) -> list[dict]:
+    """Every rollout: law, family, level, seed and its overrides (the nominal run once per law).
+    ``seeds``: per level of a stochastic family (default :data:`SEEDS`, 2 with ``quick``); seed s
+    draws the same perturbation whatever ``seeds`` is, so fewer seeds are a subset of more."""
     fams = families(plant)
-    if quick:  # three levels per family (0, the second, the last), two seeds
+    if seeds is None:
+        seeds = 2 if quick else SEEDS
+    if not (isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1):
+        raise ConfigError(f"seeds = {seeds!r}: an integer >= 1")
+    if quick:  # three levels per family (0, the second, the last)
         fams = tuple(Family(f.name, f.label, (f.levels[0], f.levels[2], f.levels[-1]), f.stochastic)
                      for f in fams)
-        seeds = 2
     out = []
     for law in laws:
         for f in fams:
@@ -139,14 +147,15 @@ def plan(plant: str, laws, *, quick: bool = False, seeds: int = 8) -> list[dict]
     return out
 
 
-def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: float | None = None):
+def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: float | None = None,
+               seeds: int | None = None):
     from umsnn_mj.studies.spec import parse_spec
 
     task = TASKS[plant]
     unknown = [law for law in laws if law not in LAWS[plant]]
     if unknown:
         raise ConfigError(f"unknown law(s) {', '.join(unknown)}: allowed {', '.join(LAWS[plant])}")
-    rows = plan(plant, laws, quick=quick)
+    rows = plan(plant, laws, quick=quick, seeds=seeds)
     variants = []
     for i, r in enumerate(rows):
         preset, extra = LAWS[plant][r["law"]]
@@ -288,7 +297,9 @@ def markdown(card: dict) -> str:
     fams = list(card["families"])
     lines = [f"### {card['plant']}: robustness scorecard", "",
              f"Task: {card['task']}. A cell is the fraction of the rollouts at the family's "
-             "non-zero levels that succeeded.", "",
+             "non-zero levels that succeeded"
+             + (f" ({card['seeds']} seeds per level of a stochastic family, {card['rollouts']} rollouts)."
+                if "seeds" in card else "."), "",
              "| law | " + " | ".join(fams) + " | **overall** |",
              "|---|" + "---|" * (len(fams) + 1)]
     for law in laws:
@@ -309,7 +320,7 @@ def markdown(card: dict) -> str:
 
 def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str = "local",
                    address=None, workers=None, out=None, progress: bool = True,
-                   duration: float | None = None) -> int:
+                   duration: float | None = None, seeds: int | None = None) -> int:
     """Run (or resume) the scorecard of ``plant`` and write it; ``duration`` shortens every
     rollout (a smoke test: the task's criteria then judge the shorter runs)."""
     from umsnn_mj.plants import get_plant
@@ -322,7 +333,7 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     if quick:
         root = root.with_name(root.name + "-quick") if out is None else root
     root.mkdir(parents=True, exist_ok=True)
-    spec, rows = build_spec(plant, laws, quick=quick, out=root / "sweep", duration=duration)
+    spec, rows = build_spec(plant, laws, quick=quick, out=root / "sweep", duration=duration, seeds=seeds)
     run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress)
     man = read_manifest(root / "sweep")
     by_index = {r["index"]: r for r in result_rows(root / "sweep", man)}
@@ -330,6 +341,7 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     travel0 = nominal_travel(get_preset(plant)) if plant == "vibro-cart" else None
     card = scorecard(plant, laws, rows, results, travel0)
     card["quick"] = quick
+    card["seeds"] = max(r["seed"] for r in rows) + 1
     card["rollouts"] = len(rows)
     card["distinct_rollouts"] = len({j["key"] for j in man["jobs"]})
     for p in write_outputs(card, root):
