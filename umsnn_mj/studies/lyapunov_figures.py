@@ -483,9 +483,8 @@ def hour_q2_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
     for d in cs:
         s = d["series"]
         w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
-        late = s["t"] > 2600
-        if not late.any():  # a shorter run than the hour: no late window to summarise
-            late = s["t"] >= s["t"][-1] - 0.28 * s["t"][-1]
+        # the hour's last 1000 s; a run shorter than that, its last 28 %
+        late = s["t"] > (2600.0 if s["t"][-1] > 2600.0 else 0.72 * s["t"][-1])
         lines.append(f"| {d['case']['eps']:.0e} | {np.abs(s['q2'] - b['q2']).max():.3g} | "
                      f"{np.abs(s['q2d'] - b['q2d']).max():.3g} | {s['q2'][-1]:.1f} | {s['q2d'][-1]:.1f} | "
                      f"{np.median(w[late]):.2g} | {w[late].max():.2g} | {np.mean(w[late] < 0.01):.2f} |")

@@ -124,15 +124,21 @@ def overrides(plant: str, family: str, level, seed: int) -> dict:
 SEEDS = 8  # seeds per level of a stochastic family (--quick: 2)
 
 
-def plan(plant: str, laws, *, quick: bool = False, seeds: int | None = None) -> list[dict]:
-    """Every rollout: law, family, level, seed and its overrides (the nominal run once per law).
-    ``seeds``: per level of a stochastic family (default :data:`SEEDS`, 2 with ``quick``); seed s
-    draws the same perturbation whatever ``seeds`` is, so fewer seeds are a subset of more."""
-    fams = families(plant)
+def n_seeds(*, quick: bool = False, seeds: int | None = None) -> int:
+    """Seeds per level of a stochastic family: ``seeds``, else :data:`SEEDS` (2 with ``quick``)."""
     if seeds is None:
-        seeds = 2 if quick else SEEDS
+        return 2 if quick else SEEDS
     if not (isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1):
         raise ConfigError(f"seeds = {seeds!r}: an integer >= 1")
+    return seeds
+
+
+def plan(plant: str, laws, *, quick: bool = False, seeds: int | None = None) -> list[dict]:
+    """Every rollout: law, family, level, seed and its overrides (the nominal run once per law).
+    ``seeds``: see :func:`n_seeds`; seed s draws the same perturbation whatever ``seeds`` is, so
+    fewer seeds are a subset of more."""
+    fams = families(plant)
+    seeds = n_seeds(quick=quick, seeds=seeds)
     if quick:  # three levels per family (0, the second, the last)
         fams = tuple(Family(f.name, f.label, (f.levels[0], f.levels[2], f.levels[-1]), f.stochastic)
                      for f in fams)
@@ -341,7 +347,7 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     travel0 = nominal_travel(get_preset(plant)) if plant == "vibro-cart" else None
     card = scorecard(plant, laws, rows, results, travel0)
     card["quick"] = quick
-    card["seeds"] = max(r["seed"] for r in rows) + 1
+    card["seeds"] = n_seeds(quick=quick, seeds=seeds)
     card["rollouts"] = len(rows)
     card["distinct_rollouts"] = len({j["key"] for j in man["jobs"]})
     for p in write_outputs(card, root):

@@ -254,14 +254,15 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
         figs[plant] += plot_logs([logs[f"{plant}-paper-literal"]], root / "figures" / f"{plant}-literal",
                                  formats=formats, labels=["paper-literal"])
     extras = _extras(root, quick)
-    extras["figures"].append(_hour_figure(read_log(root / "manipulator-default-long" / "log.mcap"),
-                                          root / "figures" / "manipulator_hour.png"))
+    extras["hour_figure"] = _hour_figure(read_log(root / "manipulator-default-long" / "log.mcap"),
+                                         root / "figures" / "manipulator_hour.png")
+    extras["figures"].append(extras["hour_figure"])
     text = _markdown(runs, metrics, figs, extras, root, quick)
     tmp = root / "REPORT.md.tmp"
     tmp.write_text(text)
     os.replace(tmp, root / "REPORT.md")
     (root / "report.json").write_text(json.dumps(
-        {"runs": metrics, "extras": {k: v for k, v in extras.items() if k != "figures"}},
+        {"runs": metrics, "extras": {k: v for k, v in extras.items() if not isinstance(v, (Path, list))}},
         indent=2, sort_keys=True, default=str) + "\n")
     return root / "REPORT.md"
 
@@ -284,67 +285,58 @@ def _extras(root: Path, quick: bool) -> dict:
     duration = 60.0 if quick else 3600.0  # about 10 s for the hour
     ly = lyapunov.lyapunov_benettin(arm, duration=duration, dt=arm.sim.control_period)
     out["lyapunov"] = {"exponent": ly["lambda"], "stderr": ly["stderr_blocks"], "duration": duration}
-    out["figures"].append(_lyapunov_figure(ly, root / "figures" / "lyapunov.png"))
+    out["lyapunov_figure"] = _lyapunov_figure(ly, root / "figures" / "lyapunov.png")
+    out["figures"].append(out["lyapunov_figure"])
     return out
 
 
 def _lyapunov_figure(ly: dict, path: Path) -> Path:
     """Benettin's local exponent (per renormalisation, averaged per block) and its running mean."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from umsnn_mj.studies.lyapunov_figures import _figure
 
     t = np.asarray(ly["times"])
     g = np.asarray(ly["log_growth_per_s"])
     per = max(1, int(round(ly["block_s"] / ly["renorm"])))
     nb = len(g) // per
-    fig, ax = plt.subplots(figsize=(8, 3.6), constrained_layout=True)
-    if nb:
-        blocks = g[: nb * per].reshape(nb, per).mean(axis=1)
-        ax.step(t[per - 1: nb * per: per], blocks, where="pre", lw=1.0,
-                label=f"local exponent, per {ly['block_s']:g} s")
-    ax.plot(t, np.cumsum(g) / np.arange(1, len(g) + 1), lw=2,
-            label=f"running mean: {ly['lambda']:.3g} 1/s at {t[-1]:g} s")
-    ax.axhline(0, color="k", lw=0.5)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("log growth per s (1/s)")
-    ax.set_title("Largest Lyapunov exponent of eq 51 along the default reference "
-                 f"(Benettin, d0 = {ly['d0']:g}, renormalised every {ly['renorm']:g} s)", fontsize=9)
-    ax.legend(fontsize=8)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    with _figure(path, figsize=(8, 3.6)) as (fig, ax):
+        if nb:
+            blocks = g[: nb * per].reshape(nb, per).mean(axis=1)
+            ax.step(t[per - 1: nb * per: per], blocks, where="pre", lw=1.0,
+                    label=f"local exponent, per {ly['block_s']:g} s")
+        ax.plot(t, np.cumsum(g) / np.arange(1, len(g) + 1), lw=2,
+                label=f"running mean: {ly['lambda']:.3g} 1/s at {t[-1]:g} s")
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("log growth per s (1/s)")
+        ax.set_title("Largest Lyapunov exponent of eq 51 along the default reference "
+                     f"(Benettin, d0 = {ly['d0']:g}, renormalised every {ly['renorm']:g} s)", fontsize=9)
+        ax.legend(fontsize=8)
     return path
 
 
 def _hour_figure(log, path: Path) -> Path:
-    """The default arm over its long run, from its (thinned) log: |q2 - q2d| raw and wrapped,
-    and |tau|, against t."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """The default arm over its long run, from its (thinned) log: |q2 - q2d| raw and wrapped
+    (adaptive.wrap_angle's formula, on arrays), and |tau|, against t."""
+    from umsnn_mj.studies.lyapunov_figures import _figure
 
     t = log.topics["/state"]["t"]
     e = log.topics["/state"]["q"][:, 1] - log.topics["/reference"]["q_d"][:, 1]
-    wrapped = np.abs((e + np.pi) % (2 * np.pi) - np.pi)
+    wrapped = np.abs(e - 2.0 * np.pi * np.floor((e + np.pi) / (2.0 * np.pi)))
     tau = np.abs(log.topics["/control"]["tau"])
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True, constrained_layout=True)
-    axes[0].semilogy(t, np.maximum(np.abs(e), 1e-9), lw=0.6, label="|q2 - q2d|")
-    axes[0].semilogy(t, np.maximum(wrapped, 1e-9), lw=0.6, alpha=0.7, label="wrapped into [0, pi]")
-    axes[0].set_ylabel("rad")
-    axes[0].legend(fontsize=8)
-    axes[0].set_title(f"default arm over {t[-1]:.0f} s (log sampled at "
-                      f"{1 / np.median(np.diff(t)):.3g} Hz)", fontsize=9)
-    axes[1].semilogy(t, np.maximum(tau, 1e-6), lw=0.6, color="tab:red", label="|tau|")
-    axes[1].axhline(60, color="k", ls="--", lw=0.8, label="60 N m")
-    axes[1].set_ylabel("N m")
-    axes[1].set_xlabel("t (s)")
-    axes[1].legend(fontsize=8)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    with _figure(path, 2, 1, figsize=(8, 5), sharex=True) as (fig, axes):
+        axes[0].semilogy(t, np.maximum(np.abs(e), 1e-9), lw=0.6, label="|q2 - q2d|")
+        axes[0].semilogy(t, np.maximum(wrapped, 1e-9), lw=0.6, alpha=0.7, label="wrapped into [0, pi]")
+        axes[0].set_ylabel("rad")
+        axes[0].legend(fontsize=8)
+        axes[0].set_title(f"default arm over {t[-1]:.0f} s (log sampled at "
+                          f"{1 / np.median(np.diff(t)):.3g} Hz)", fontsize=9)
+        axes[1].semilogy(t, np.maximum(tau, 1e-6), lw=0.6, color="tab:red", label="|tau|")
+        axes[1].axhline(60, color="k", ls="--", lw=0.8, label="60 N m")
+        axes[1].set_ylabel("N m")
+        axes[1].set_xlabel("t (s)")
+        axes[1].legend(fontsize=8)
     return path
 
 
@@ -403,9 +395,10 @@ def _markdown(runs, metrics, figs, extras, root: Path, quick: bool) -> str:
                       f"q1d), whose largest Lyapunov exponent along the reference is "
                       f"{_f(ly.get('exponent'), ' 1/s')} (+- {_f(ly.get('stderr'))}, Benettin's method over "
                       f"{ly['duration']:g} s); nothing in the law steers q2 (tau acts on q1, and tau_n only "
-                      "through |delta_n|). See `python -m umsnn_mj.studies.lyapunov`.", "",
-                      "![the Lyapunov exponent](figures/lyapunov.png)", "",
-                      "![the default arm over its long run](figures/manipulator_hour.png)"]
+                      "through |delta_n|). See `python -m umsnn_mj.studies.lyapunov`."]
+        for p, alt in ((extras["lyapunov_figure"], "the Lyapunov exponent"),
+                       (extras["hour_figure"], "the default arm over its long run")):
+            lines += ["", f"![{alt}]({p.relative_to(root).as_posix()})"]
         lines += ["", "Figures:", ""]
         for p in figs[plant]:
             if p.suffix == ".png":
