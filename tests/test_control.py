@@ -285,16 +285,25 @@ def test_bad_controller_config(kw):
 
 
 def test_baselines_by_hand():
-    from umsnn_mj.control.baselines import BaselineConfig, ComputedTorqueController, PDController
+    import dataclasses
 
-    pd = PDController(BaselineConfig(kp=10.0, kd=2.0), Lambda=(1.0, 1.0), n_alpha=5)
-    out = pd.step(0.0, np.array([0.1, 0.0]), np.array([0.5, 0.0]), np.zeros(2), np.zeros(2), np.zeros(2))
-    assert out.tau == pytest.approx(-10 * 0.1 - 2 * 0.5)
+    from umsnn_mj.control.base import Reference
+    from umsnn_mj.control.baselines import BaselineConfig
+    from umsnn_mj.control.laws import PD, ComputedTorque
+    from umsnn_mj.plants import get_plant
+    from umsnn_mj.sim.presets import get_preset
+
+    cfg = get_preset("manipulator")
+    nominal = get_plant("manipulator").nominal(cfg)
+    pd = PD(BaselineConfig(kp=10.0, kd=2.0))
+    pd.reset(nominal, cfg)
+    tau = pd.step(0.0, np.array([0.1, 0.0]), np.array([0.5, 0.0]), Reference())
+    assert tau == pytest.approx(-10 * 0.1 - 2 * 0.5)
     p = arm.ManipulatorParams(c1=0.0, c2=0.0)
-    ct = ComputedTorqueController(BaselineConfig(kp=10.0, kd=2.0), Lambda=(1.0, 1.0), n_alpha=5,
-                                  module=arm, nominal=p)
+    ct = ComputedTorque(BaselineConfig(kp=10.0, kd=2.0))
+    ct.reset(get_plant("manipulator").nominal(dataclasses.replace(cfg, params=p)), cfg)
     q, qd = np.array([0.3, 0.4]), np.array([0.0, 0.0])
-    out = ct.step(0.0, q, qd, np.array([0.2, 0.0]), np.zeros(2), np.array([1.0, 0.0]))
+    tau = ct.step(0.0, q, qd, Reference.of([0.2, 0.0], np.zeros(2), [1.0, 0.0]))
     # the torque makes the analytic plant's qddot_1 equal v = 1 - 10 * 0.1 = 0
-    qdd = arm.forward_dynamics(q, qd, out.tau, 0.0, p, with_disturbance=False)
+    qdd = arm.forward_dynamics(q, qd, tau, 0.0, p, with_disturbance=False)
     assert qdd[0] == pytest.approx(0.0, abs=1e-12)

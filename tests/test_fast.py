@@ -93,8 +93,7 @@ def test_layout_matches_kernel_columns(na):
     assert cols[("/disturbance", "push")] == slice(fk.C_ALPHA + 7 + na, fk.C_ALPHA + 9 + na)
     assert max(s.stop for s in cols.values()) == fk.C_ALPHA + 9 + na
     cfg = get_preset("manipulator")
-    assert pack_gains(cfg.controller, dt=1e-3, plant="manipulator", tau_max=1.0, disturbance=True,
-                      state_max=1.0).shape == (N_GAINS,)
+    assert pack_gains(cfg.controller).shape == (N_GAINS,)
 
 
 SWITCHES = [["controller.tau_n_max=0.02"], ["controller.eta_step=exact"], ["controller.eta_leak=5"],
@@ -115,16 +114,20 @@ def test_each_switch_acts_in_the_fast_cases(extra):
     assert any(ch)
 
 
-def test_a_law_without_compiled_step_runs_readable(monkeypatch):
-    """A law the compiled loop does not know (a user's new law) falls back to its readable
-    object, and gives what the readable path gives."""
-    from umsnn_mj.control import fast as fk
+def test_a_law_without_compiled_step_runs_readable():
+    """A law with no compiled step (a user's law, or a subclass of a built-in that changes its
+    step) runs on its own step, and gives what the readable path gives."""
+    from umsnn_mj.control.laws import PD
     from umsnn_mj.sim.runner import Simulation
 
+    class MyPD(PD):
+        def step(self, t, q, qdot, ref):
+            return super().step(t, q, qdot, ref)
+
     cfg = apply_overrides(get_preset("manipulator", "default"), ["law=pd", "sim.duration=0.05"])
-    monkeypatch.setattr(fk, "LAW_CODE", {k: v for k, v in fk.LAW_CODE.items() if k != "pd"})
-    assert Simulation(cfg).fast is False
-    a = simulate(cfg, keep=True)
+    assert Simulation(cfg).fast is True
+    assert Simulation(cfg, controller=MyPD(cfg.baseline)).fast is False
+    a = simulate(cfg, keep=True, controller=MyPD(cfg.baseline))
     b = simulate(cfg, fast=False, keep=True)
     assert a.n_steps == 50
     np.testing.assert_array_equal(a.topics["/state"]["q"], b.topics["/state"]["q"])

@@ -44,9 +44,12 @@ Termination: the episode ends with discount 0 when the state is non-finite or be
 ``sim.state_max`` (the runner's own divergence bound on the state), otherwise at the time limit
 with discount 1. MuJoCo's bad-acceleration warning raises dm_control's ``PhysicsError``.
 
-The task applies the disturbance tau_d(t) through qfrc_applied (as -tau_d) before each step,
-exactly as :func:`umsnn_mj.sim.runner.simulate` does, so with :class:`ControllerPolicy` both
-paths give the same trajectory, bit for bit (tests/test_runner.py).
+The task steps through the runner's own per-step plumbing (:class:`umsnn_mj.sim.runner.PlantIO`):
+the observations ``q``, ``qdot`` are what a law measures (every ``perturb.*`` measurement
+channel: noise, delay), the action goes through the actuation channels (delay, lag, limit,
+noise) and the disturbance tau_d(t) and the pushes through qfrc_applied, exactly as in
+:func:`umsnn_mj.sim.runner.simulate`; with :class:`ControllerPolicy` both paths give the same
+trajectory (tests/test_runner.py). The reward and the termination read the plant's true state.
 """
 
 from __future__ import annotations
@@ -65,7 +68,8 @@ from umsnn_mj.plants import PLANTS, get_plant
 from umsnn_mj.sim.config import RunConfig, apply_overrides
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.reference import reference_stream
-from umsnn_mj.sim.runner import build_controller, build_model
+from umsnn_mj.control.base import Reference
+from umsnn_mj.sim.runner import PlantIO, build_controller, build_model
 
 OBSERVATIONS = ("q", "qdot", "q_d", "qdot_d", "qddot_d", "time")  # names, in order
 ERROR_MARGIN = 0.1  # rad, |q_tilde_c| at which the tracking term of the reward is 0.1
@@ -92,7 +96,7 @@ class TrackingTask(base.Task):
         self.plant = get_plant(cfg.plant)
         self.error_margin = float(error_margin)
         self.dt = cfg.sim.control_period  # s, one environment step
-        self._true = cfg.true_params()
+        self._io = None
         self._qadr = self._vadr = None
         self._ref = None
         self._row = np.zeros(6)
@@ -111,10 +115,12 @@ class TrackingTask(base.Task):
     # --- episode -------------------------------------------------------------------------------
     def initialize_episode(self, physics):
         m = physics.model.ptr
-        self._qadr, self._vadr = self.plant.addresses(m)
-        lo, hi = m.actuator_ctrlrange[0]
-        self._lo, self._hi = (lo, hi) if m.actuator_ctrllimited[0] else (-np.inf, np.inf)
-        self._u_max = max(abs(lo), abs(hi)) if m.actuator_ctrllimited[0] else self.cfg.sim.tau_max
+        self._io = PlantIO(self.cfg, m)  # fresh channels: delays, lag and noise start over
+        self._qadr, self._vadr = self._io.qadr, self._io.vadr
+        a = self._io.act
+        lo, hi = m.actuator_ctrlrange[a]
+        self._lo, self._hi = (lo, hi) if m.actuator_ctrllimited[a] else (-np.inf, np.inf)
+        self._u_max = max(abs(lo), abs(hi)) if m.actuator_ctrllimited[a] else self.cfg.sim.tau_max
         physics.data.qpos[self._qadr] = self.cfg.q0
         physics.data.qvel[self._vadr] = self.cfg.qd0
         self._ref = reference_stream(self.cfg)  # a new stream: rows come as the episode goes
@@ -124,11 +130,10 @@ class TrackingTask(base.Task):
 
     def before_step(self, action, physics):
         action = np.asarray(action, dtype=np.float64).reshape(-1)
-        physics.set_control(action)
-        self._u = float(np.clip(action[0], self._lo, self._hi))  # what MuJoCo applies
-        if self.cfg.sim.disturbance:
-            tau_d = self.plant.module.disturbance(self.k * self.dt, self._true)  # t as the runner's
-            physics.data.qfrc_applied[self._vadr] = -tau_d
+        if action.shape != (1,) or not np.isfinite(action[0]):
+            raise ConfigError(f"action {action!r}: one finite torque in N m")
+        # the channels and the ctrlrange: what MuJoCo applies
+        self._u = self._io.actuate(self.k, action[0], physics.data.ptr)
 
     def after_step(self, physics):
         self.k += 1
@@ -138,8 +143,9 @@ class TrackingTask(base.Task):
     def get_observation(self, physics):
         row = self._row
         obs = collections.OrderedDict()
-        obs["q"] = physics.data.qpos[self._qadr].copy()
-        obs["qdot"] = physics.data.qvel[self._vadr].copy()
+        y = self._io.measure(self.k, physics.data.ptr)  # what a law measures at step k
+        obs["q"] = y[0:2].copy()
+        obs["qdot"] = y[2:4].copy()
         obs["q_d"] = row[0:2].copy()
         obs["qdot_d"] = row[2:4].copy()
         obs["qddot_d"] = row[4:6].copy()
@@ -250,7 +256,8 @@ def load(plant: str, task: str = "track", *, preset: str = "default", overrides=
 
 
 class ControllerPolicy:
-    """The adaptive NN controller (or cfg.law) as a dm_control policy: TimeStep -> action (1,).
+    """The law of ``cfg.law`` (the paper's by default, or any law of the registry) as a dm_control
+    policy: TimeStep -> action (1,).
 
     It reads q, qdot, the reference and the time from the observation (so not with
     ``flat_observation=True``), and returns the law's torque clipped to the actuator's range
@@ -267,15 +274,18 @@ class ControllerPolicy:
         self.reset()
 
     def reset(self):
+        from umsnn_mj.plants import get_plant
+
         self.controller = build_controller(self.cfg)
+        self.controller.reset(get_plant(self.cfg.plant).nominal(self.cfg), self.cfg)
         self.outputs = [] if self.record else None
 
     def __call__(self, timestep) -> np.ndarray:
         if timestep.first():
             self.reset()
         o = timestep.observation
-        out = self.controller.step(float(o["time"]), o["q"], o["qdot"], o["q_d"], o["qdot_d"],
-                                   o["qddot_d"])
+        ref = Reference.of(o["q_d"], o["qdot_d"], o["qddot_d"])
+        tau = float(self.controller.step(float(o["time"]), o["q"].copy(), o["qdot"].copy(), ref))
         if self.outputs is not None:
-            self.outputs.append(out.tau)
-        return np.clip(np.array([out.tau]), self.low, self.high)
+            self.outputs.append(tau)
+        return np.clip(np.array([tau]), self.low, self.high)

@@ -15,6 +15,8 @@ Layouts:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numba
 import numpy as np
 
@@ -32,8 +34,30 @@ PROJ = {"off": 0, "proof": 1, "printed": 2}
 OK, NONFINITE_TAU, TAU_BOUND, NONFINITE_STATE, STATE_BOUND = 0, 1, 2, 3, 4
 
 
-def pack_gains(c: ControllerConfig, *, dt: float, plant: str, tau_max: float, disturbance: bool,
-               state_max: float):
+@dataclass
+class CompiledLaw:
+    """What a law hands the compiled loop (:meth:`umsnn_mj.Controller.compiled`): its code in
+    :data:`LAW_CODE`, its gains (:func:`pack_gains`; the runner fills the loop's own entries:
+    :func:`pack_loop`), its state, the RBF centres and input scaling, a baseline's gains."""
+
+    code: int
+    gains: np.ndarray
+    state: np.ndarray
+    centres: np.ndarray
+    zmap: np.ndarray
+    bgains: np.ndarray
+
+
+def pack_loop(g: np.ndarray, *, dt: float, plant_code: int, tau_max: float, disturbance: bool,
+              state_max: float) -> np.ndarray:
+    """The loop's entries of the gains: control period, plant, torque and state bounds."""
+    g[G_DT], g[G_PLANT], g[G_TAU_MAX], g[G_DIST] = dt, plant_code, tau_max, disturbance
+    g[G_STATE_MAX] = state_max
+    return g
+
+
+def pack_gains(c: ControllerConfig) -> np.ndarray:
+    """The law's entries of the gains (see :func:`pack_loop` for the loop's)."""
     g = np.zeros(N_GAINS)
     g[G_THEOREM] = c.theorem
     g[G_LC], g[G_LN] = c.Lambda
@@ -46,17 +70,16 @@ def pack_gains(c: ControllerConfig, *, dt: float, plant: str, tau_max: float, di
     g[G_PROJ], g[G_WIDTH], g[G_YSIGN], g[G_GMODEL] = PROJ[c.projection], c.rbf_width, c.regressor_sign, c.g_model
     g[G_USE_ALPHA], g[G_USE_NN], g[G_USE_TAU_N] = c.use_alpha_adapt, c.use_nn, c.use_tau_n
     g[G_USE_ETA], g[G_USE_XI], g[G_USE_ZETA] = c.use_eta, c.use_xi, c.use_zeta
-    g[G_DT], g[G_PLANT], g[G_TAU_MAX], g[G_DIST] = dt, (0 if plant == "manipulator" else 1), tau_max, disturbance
-    g[G_STATE_MAX] = state_max
     g[G_TAU_N_MAX], g[G_ETA_EXACT] = c.tau_n_max, (1.0 if c.eta_step == "exact" else 0.0)
     g[G_ETA_LEAK], g[G_ETA_EMOD], g[G_ETA_MAX], g[G_ETA_DZ] = c.eta_leak, c.eta_emod, c.eta_max, c.eta_deadzone
     g[G_WRAP_QN] = c.wrap_qn
     return g
 
 
-def pack_plant(plant: str, p) -> np.ndarray:
-    """True parameters, for chi (diagnosis) and tau_d only; the law never reads them."""
-    if plant == "manipulator":
+def pack_plant(plant_code: int, p) -> np.ndarray:
+    """Parameters of a plant (``plant_code`` 0: the arm, 1: the cart) as the kernels read them:
+    the true ones for chi (diagnosis) and tau_d, the nominal ones for computed torque."""
+    if plant_code == 0:
         return np.array([p.m1, p.m2, p.l1, p.lc1, p.lc2, p.I1, p.I2, p.fv1, p.fv2, p.c1, p.c2,
                          p.g_eff, p.a1, p.a2, p.dist_freq])
     return np.array([p.M, p.m, p.l, p.g, p.mu, p.k, p.c, p.fv_cart, p.a1, p.a2, p.dist_freq])
@@ -317,10 +340,6 @@ LAW_CODE = {"adaptive-nn": 0, "pd": 1, "computed-torque": 2}
 BG_LAW, BG_KP, BG_KD = range(3)
 
 
-def pack_baseline(law: str, baseline) -> np.ndarray:
-    return np.array([LAW_CODE[law], baseline.kp, baseline.kd], dtype=float)
-
-
 @numba.njit(cache=True, nogil=True)
 def _bias_terms(plant, q, qd, pn, out):
     """D (4: d00, d01, d10, d11) and h = C qdot + G + K q + F(qdot) (2) of the nominal model,
@@ -382,7 +401,7 @@ def baseline_step(t, y, ytrue, ref, g, bg, p, pn, r, w):
     _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, tau, 0.0, 0.0)
     for i in range(na + 3):
         r[C_ALPHA + i] = 0.0  # alpha_hat, w_hat_norm, eta, kappa: a baseline does not adapt
-    _record_tail(r, na, _chi(plant, q, qd, rho, rhod, p), 0.0, g, p, t)
+    _record_tail(r, na, _chi(plant, q, qd, rho, rhod, p), np.nan, g, p, t)  # no estimate of chi
     return _verdict(tau, g)
 
 

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from umsnn_mj.control.adaptive import ControllerConfig
-from umsnn_mj.control.baselines import LAWS, BaselineConfig
+from umsnn_mj.control.baselines import BaselineConfig
 from umsnn_mj.errors import ConfigError
 from umsnn_mj.models import INTEGRATORS
 from umsnn_mj.plants import get_plant
@@ -138,7 +138,8 @@ class RunConfig:
     seed: int = 0  # the run's seed (recorded; randomised studies and perturbations draw from it)
     params: Any = field(default_factory=ManipulatorParams)  # nominal plant (the designer's model)
     model_error_pct: dict = field(default_factory=dict)  # field -> % error applied to MuJoCo only
-    law: typing.Literal["adaptive-nn", "pd", "computed-torque"] = "adaptive-nn"  # the paper's, or a baseline
+    law: str = "adaptive-nn"  # adaptive-nn (the paper's), pd, computed-torque, an entry point, file.py:Class, module:Class
+    law_params: dict = field(default_factory=dict)  # a non-built-in law's parameters (--set law.<field>)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     reference: Any = field(default_factory=ManipulatorReferenceConfig)
@@ -151,11 +152,19 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         plant = get_plant(self.plant)
-        if self.law not in LAWS:
-            raise ConfigError(f"law = {self.law!r}: allowed {', '.join(LAWS)}")
+        from umsnn_mj.control.registry import resolve_law
+
+        spec = resolve_law(self.law)
+        if spec.spec != self.law:  # stored canonical: a law file's absolute path
+            object.__setattr__(self, "law", spec.spec)
+        if spec.section == "law_params":
+            spec.params(self)  # unknown or bad law.<field> values: one line
+        elif self.law_params:
+            raise ConfigError(f"law_params {sorted(self.law_params)}: law {self.law} keeps its "
+                              f"parameters in {spec.section}.*")
         if not isinstance(self.params, plant.params_cls):
             raise ConfigError(f"params must be {plant.params_cls.__name__} for plant {self.plant}")
-        ref_cls = ManipulatorReferenceConfig if self.plant == "manipulator" else CartReferenceConfig
+        ref_cls = plant.reference_cls
         if not isinstance(self.reference, ref_cls):
             raise ConfigError(f"reference must be {ref_cls.__name__} for plant {self.plant}")
         allowed = {f.name for f in dataclasses.fields(plant.params_cls) if f.type in ("float", float)}
@@ -168,7 +177,7 @@ class RunConfig:
             v = getattr(self, name)
             if len(v) != 2 or not all(np.isfinite(x) for x in v):
                 raise ConfigError(f"{name} = {v!r}: two finite numbers")
-        if self.controller.wrap_qn and self.plant != "manipulator":
+        if self.controller.wrap_qn and not plant.passive_revolute:
             raise ConfigError(f"controller.wrap_qn = true: only for a revolute passive joint (the arm), "
                               f"not for {self.plant}'s slide")
         if not isinstance(self.seed, int) or self.seed < 0:
@@ -202,7 +211,7 @@ def from_dict(d: dict) -> RunConfig:
     """Rebuild a RunConfig from :meth:`RunConfig.to_dict` (e.g. a log's metadata)."""
     plant = d.get("plant", "manipulator")
     pl = get_plant(plant)
-    ref_cls = ManipulatorReferenceConfig if plant == "manipulator" else CartReferenceConfig
+    ref_cls = pl.reference_cls
     kw = {k: v for k, v in d.items() if k not in ("versions", "sampling")}  # a log's metadata also
     # holds the package versions and how it was sampled
     kw["params"] = _build(pl.params_cls, d.get("params", {}), "params")
@@ -302,8 +311,21 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
     sections = {"params": type(cfg.params), "controller": ControllerConfig,
                 "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig,
                 "log": LogConfig, "perturb": PerturbConfig}
+    items = list(items)
+    items.sort(key=lambda kv: kv[0] != "law")  # the law first: law.<field> keys depend on it
     for key, raw in items:
         parts = key.split(".")
+        if parts[0] == "law" and len(parts) == 2:  # the run's law's own parameters
+            from umsnn_mj.control.base import build_params
+            from umsnn_mj.control.registry import resolve_law
+
+            spec = resolve_law(d["law"])
+            if spec.section == "law_params":
+                value = getattr(build_params(spec.cls, {parts[1]: raw}), parts[1])
+                d["law_params"][parts[1]] = _to_jsonable(value)
+                continue
+            parts = [spec.section, parts[1]]
+            key = ".".join(parts)
         if parts[0] in sections and len(parts) == 2:
             cls = sections[parts[0]]
             hints = _hints(cls)
@@ -314,10 +336,18 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
         elif parts[0] == "model_error_pct" and len(parts) == 2:
             d["model_error_pct"][parts[1]] = _coerce(raw, float, key)
         elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law", "mjcf"):
+            if parts[0] == "law":
+                from umsnn_mj.control.registry import resolve_law
+
+                new = resolve_law(_coerce(raw, str, key)).spec
+                if new != d["law"]:
+                    d["law_params"] = {}  # another law's parameters do not carry over
+                d["law"] = new
+                continue
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
             allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, log.*, perturb.*, "
-                       "model_error_pct.*, law, seed, q0, qd0, mjcf")
+                       "model_error_pct.*, law, law.*, seed, q0, qd0, mjcf")
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)
 

@@ -25,13 +25,13 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from umsnn_mj.control.adaptive import AdaptiveNNController
-from umsnn_mj.control.baselines import ComputedTorqueController, PDController
+from umsnn_mj.control.base import Controller, Reference
+from umsnn_mj.control.registry import resolve_law
 from umsnn_mj.log.schema import TOPICS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.sim.config import RunConfig
 from umsnn_mj.sim.metrics import OnlineMetrics, cart_cycle
-from umsnn_mj.sim.perturb import P_WIDTH, Perturbations, ctrl_clamp
+from umsnn_mj.sim.perturb import P_PUSH, P_WIDTH, Perturbations, ctrl_clamp
 from umsnn_mj.sim.reference import reference_stream
 
 CHUNK_STEPS = 10_000  # control steps per chunk, at most
@@ -87,18 +87,10 @@ def build_model(cfg: RunConfig, *, return_xml: bool = False):
                             motor_limit=cfg.sim.motor_limit)
 
 
-def build_controller(cfg: RunConfig):
-    """The control law of ``cfg.law``; it gets the nominal model only, never the true one."""
-    plant = get_plant(cfg.plant)
-    n_alpha = len(cfg.params.alpha())
-    if cfg.law == "pd":
-        return PDController(cfg.baseline, Lambda=cfg.controller.Lambda, n_alpha=n_alpha)
-    if cfg.law == "computed-torque":
-        return ComputedTorqueController(cfg.baseline, Lambda=cfg.controller.Lambda, n_alpha=n_alpha,
-                                        module=plant.module, nominal=cfg.params)
-    return AdaptiveNNController(cfg.controller, regressor=plant.module.regressor_c,
-                                n_alpha=len(cfg.params.alpha()), dt=cfg.sim.control_period,
-                                alpha_nominal=cfg.params.alpha())
+def build_controller(cfg: RunConfig) -> Controller:
+    """A new instance of the law of ``cfg.law`` with its parameters from ``cfg`` (not reset:
+    the runner resets it with the nominal model, never the true one)."""
+    return resolve_law(cfg.law).make(cfg)
 
 
 def layout(n_alpha: int) -> dict[tuple[str, str], slice]:
@@ -200,55 +192,61 @@ def _state_bad(data, qadr, vadr, sim, bad_qacc) -> bool:
 class Simulation:
     """One closed-loop run of ``cfg``, stepped chunk by chunk (see the module docstring).
 
-    ``fast`` (default: on) runs the compiled loop of :mod:`umsnn_mj.control.fast` (the
-    paper's law and the baselines); ``fast=False`` the readable controller objects, which
-    is also what a law without a compiled step (not in ``fast.LAW_CODE``) runs on.
-    Both give the same trajectory (tests/test_fast.py). ``model`` overrides the
+    ``controller``: the law, a :class:`~umsnn_mj.control.base.Controller` instance (default: a
+    new instance of ``cfg.law`` with its parameters from ``cfg``); it is reset here with the
+    plant's nominal model. ``fast`` (default: on) runs the compiled loop of
+    :mod:`umsnn_mj.control.fast` when the law offers a compiled step (the built-in laws do);
+    otherwise, and with ``fast=False``, the loop calls the law's ``step`` once per control
+    period. Both give the same trajectory (tests/test_fast.py). ``model`` overrides the
     compiled model. :meth:`run` steps to the end; after an exception raised inside it,
     :meth:`result` still describes the steps done (metrics up to the last whole chunk).
     """
 
-    def __init__(self, cfg: RunConfig, *, model=None, fast: bool | None = None):
+    def __init__(self, cfg: RunConfig, *, model=None, fast: bool | None = None,
+                 controller: Controller | None = None):
         plant = get_plant(cfg.plant)
-        if fast is None:
-            fast = True
-        if fast:
-            from umsnn_mj.control import fast as fk
-
-            if fk.MJ_STEP is None:  # no C mj_step to call from the compiled loop
-                fast = False
-            elif cfg.law not in fk.LAW_CODE:  # a law with no compiled step: its readable object
-                fast = False
-        self.cfg, self.sim, self.fast, self.plant = cfg, cfg.sim, bool(fast), plant
+        self.cfg, self.sim, self.plant = cfg, cfg.sim, plant
         self.model = model if model is not None else build_model(cfg)
         self.data = mujoco.MjData(self.model)
         self.qadr, self.vadr = plant.addresses(self.model)
-        self.act = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator)
+        self.act = plant.actuator_id(self.model)
         self.data.qpos[self.qadr] = cfg.q0
         self.data.qvel[self.vadr] = cfg.qd0
         mujoco.mj_forward(self.model, self.data)
         self.dt_c = cfg.sim.control_period
         self.n = n_control_steps(cfg)
         self.ref = reference_stream(cfg)
-        self.ctrl = build_controller(cfg)
-        self.cols = layout(self.ctrl.n_alpha)
+        self.ctrl = controller if controller is not None else build_controller(cfg)
+        self.nominal = plant.nominal(cfg)
+        self.ctrl.reset(self.nominal, cfg)
+        from umsnn_mj.control import fast as fk
+
+        self._fk = fk
+        compiled = self.ctrl.compiled() if (fast is not False and fk.MJ_STEP is not None) else None
+        self.fast = compiled is not None
+        self.cols = layout(plant.n_alpha)
         self.width = max(s.stop for s in self.cols.values())
         self.chunk = chunk_steps(cfg.sim.control_every)
         self.buf = np.zeros((min(self.chunk, max(self.n, 1)), self.width))
         self.metrics = OnlineMetrics(plant=cfg.plant, dt=self.dt_c, settle_time=cfg.sim.settle_time,
                                      band=cfg.sim.band, tau_alarm=cfg.sim.tau_alarm,
-                                     cycle=cart_cycle(cfg.reference) if cfg.plant == "vibro-cart" else None)
+                                     cycle=cart_cycle(cfg.reference) if plant.cyclic else None)
         self.k = 0  # control steps done
         self.reason, self.t_diverged = "", None
         self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self.perturb = Perturbations(cfg, self.dt_c, clamp=ctrl_clamp(self.model, self.act))
         self.pbuf = np.zeros((len(self.buf), P_WIDTH))  # the chunk's noise and pushes
+        self._pgains = self.perturb.gains()
+        self._qadr64, self._vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
+        self._ptrue = fk.pack_plant(plant.code, cfg.true_params())
         self.loop_seconds = 0.0
         self.first_step_wall: float | None = None  # time.time() when the first chunk began
         self._recorder: Recorder | None = None
         self._kernel = self._fast_chunk if self.fast else self._plain_chunk
         if self.fast:
-            self._prepare_fast()
+            self._prepare_fast(compiled)
+        else:
+            self._prepare_plain()
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self, *, sinks=(), keep: bool | int = False, progress: bool = False, stop=None) -> Rollout:
@@ -322,27 +320,15 @@ class Simulation:
         return self.k * self.dt_c
 
     # --- the compiled kernel -----------------------------------------------------------------
-    def _prepare_fast(self) -> None:
-        from umsnn_mj.control import fast as fk
-
-        cfg, sim = self.cfg, self.sim
-        self._fk = fk
-        self._gains = fk.pack_gains(cfg.controller, dt=self.dt_c, plant=cfg.plant, tau_max=sim.tau_max,
-                                    disturbance=sim.disturbance, state_max=sim.state_max)
-        self._fstate = fk.pack_state(self.ctrl)
-        self._ptrue = fk.pack_plant(cfg.plant, cfg.true_params())
-        self._work = np.zeros(fk.work_size(self.ctrl.n_alpha, cfg.controller.n_nodes))
-        self._qadr64, self._vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
-        self._pgains = self.perturb.gains()
-        self._bgains = fk.pack_baseline(cfg.law, cfg.baseline)
-        self._pnom = fk.pack_plant(cfg.plant, cfg.params)  # the nominal model (computed torque)
-        if cfg.law != "adaptive-nn":  # a baseline has no adaptive state: zeros of the right size
-            self._fstate = np.zeros(2 + 2 * self.ctrl.n_alpha + cfg.controller.n_nodes)
-            self._centres = np.zeros((cfg.controller.n_nodes, 10))
-            self._zmap = np.vstack((np.zeros(10), np.ones(10)))
-        else:
-            self._centres = self.ctrl.centres
-            self._zmap = np.vstack((self.ctrl.z_offset, self.ctrl.z_scale))
+    def _prepare_fast(self, law) -> None:
+        fk, cfg, sim = self._fk, self.cfg, self.sim
+        self._gains = fk.pack_loop(law.gains, dt=self.dt_c, plant_code=self.plant.code,
+                                   tau_max=sim.tau_max, disturbance=sim.disturbance,
+                                   state_max=sim.state_max)
+        self._fstate, self._centres, self._zmap, self._bgains = law.state, law.centres, law.zmap, law.bgains
+        n_nodes = len(law.centres)
+        self._work = np.zeros(fk.work_size(self.plant.n_alpha, n_nodes))
+        self._pnom = fk.pack_plant(self.plant.code, cfg.params)  # the nominal model (computed torque)
 
     def _fast_chunk(self, k0, k1, ref, rows, pert):
         """Returns (steps done, reason or "", t_diverged)."""
@@ -359,7 +345,7 @@ class Simulation:
             return k_new, "", None
         t = (k_new - 1) * dt_c  # the last recorded step
         if code in (fk.NONFINITE_TAU, fk.TAU_BOUND):
-            return k_new, _torque_reason(rows[k_new - 1 - k0, 17], sim, t), t
+            return k_new, _torque_reason(rows[k_new - 1 - k0, fk.C_TAU], sim, t), t
         return k_new, _state_reason(int(code == fk.BAD_QACC), data.qpos, data.qvel, sim, t,
                                     dt_c), t + dt_c
 
@@ -371,55 +357,175 @@ class Simulation:
                                     self.data.qvel, self.sim, t, self.dt_c), t + self.dt_c
         return n, "", None
 
-    # --- the readable kernel -----------------------------------------------------------------
+    # --- the law's own step, called from Python ------------------------------------------------
+    def _prepare_plain(self) -> None:
+        """Where the law's diagnostics go in a record row, and which fields keep the defaults
+        (:mod:`umsnn_mj.control.base`)."""
+        keys = set(type(self.ctrl).diagnostics_keys)
+        self._diag = [(key, self.cols[tuple(key.rsplit("/", 1))]) for key in type(self.ctrl).diagnostics_keys
+                      if key.startswith("/")]
+        self._chi = "rho" in keys and "rho_dot" in keys  # the law's rho: /nn chi is evaluated
+        self._defaults = {f"{tp}/{f}" for tp in ("/errors", "/control", "/adaptation", "/nn")
+                          for f in TOPICS[tp] if (tp, f) not in (("/control", "tau"),
+                                                                 ("/control", "tau_applied"))} - keys
+        self._y, self._ytrue = np.zeros(4), np.zeros(4)
+
     def _plain_chunk(self, k0, k1, ref, rows, pert):
-        """The readable loop: the controller object, one Python step at a time."""
-        cfg, sim, data, dt_c, pt = self.cfg, self.sim, self.data, self.dt_c, self.perturb
-        pushes = pt.pushes
+        """The loop with the law's ``step`` called once per control period; the perturbation
+        channels and the state check are the compiled loop's own functions."""
+        n, reason, t_div = self._plain_steps(k0, k1, ref, rows, pert)
+        self._fill_defaults(rows[:n - k0])
+        return n, reason, t_div
+
+    def _plain_steps(self, k0, k1, ref, rows, pert):
+        fk, cfg, sim, data, model, dt_c, pt = self._fk, self.cfg, self.sim, self.data, self.model, self.dt_c, self.perturb
+        rows[:k1 - k0] = 0.0
+        cols, diag, chi_on = self.cols, self._diag, self._chi
+        c_q, c_ref, c_qt, c_qdt = (cols[("/state", "q")].start, cols[("/reference", "q_d")].start,
+                                   cols[("/errors", "q_tilde")].start, cols[("/errors", "qdot_tilde")].start)
+        c_tau, c_app = cols[("/control", "tau")].start, cols[("/control", "tau_applied")].start
+        c_chi, c_dist = cols[("/nn", "chi")].start, cols[("/disturbance", "matched")].start
+        c_push = cols[("/disturbance", "push")].start
+        write_errors = "/errors/q_tilde" in self._defaults
         true = cfg.true_params()
         chi_fn, dist_fn = self.plant.module.chi, self.plant.module.disturbance
-        views = topic_views(rows, self.cols)
-        S, R, E, C, A, NN, DI = (views[k] for k in ("/state", "/reference", "/errors", "/control",
-                                                    "/adaptation", "/nn", "/disturbance"))
-        ctrl, qadr, vadr = self.ctrl, self.qadr, self.vadr
+        step, diagnostics = self.ctrl.step, self.ctrl.diagnostics
+        qpos, qvel, ctrl_arr, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
+        qadr, vadr, qadr64, vadr64 = self.qadr, self.vadr, self._qadr64, self._vadr64
+        v0, v1, act, n_sub, tau_max = int(vadr[0]), int(vadr[1]), self.act, sim.control_every, sim.tau_max
+        pg, mbuf, tbuf, lag = self._pgains, pt.mbuf, pt.tbuf, pt.lag
+        y, ytrue, measure, actuate, check = self._y, self._ytrue, fk.measure, fk.actuate, fk.check_state
+        warn, bad, state_max, mj_step = data.warning, self.bad_qacc, sim.state_max, mujoco.mj_step
+        dist_on, pushes = sim.disturbance, pt.pushes
         for k in range(k0, k1):
             j = k - k0
             t = k * dt_c
-            q_true = data.qpos[qadr].copy()
-            qd_true = data.qvel[vadr].copy()
-            q, qd = pt.measure(k, q_true, qd_true, pert[j])  # what the law sees
-            q_d, qdot_d, qddot_d = ref[j, 0:2], ref[j, 2:4], ref[j, 4:6]
-            out = ctrl.step(t, q, qd, q_d, qdot_d, qddot_d)
-            tau_d = dist_fn(t, true) if sim.disturbance else np.zeros(2)
-            st = ctrl.state
-            S["t"][j] = t  # every topic's t is this one column
-            S["q"][j], S["qdot"][j] = q_true, qd_true
-            R["q_d"][j], R["qdot_d"][j], R["qddot_d"][j] = q_d, qdot_d, qddot_d
-            E["q_tilde"][j], E["qdot_tilde"][j], E["delta"][j] = out.q_tilde, out.qdot_tilde, out.delta
-            C["tau"][j], C["tau_c"][j], C["tau_n"][j], C["xi"][j] = out.tau, out.tau_c, out.tau_n, out.xi
-            A["alpha_hat"][j], A["w_hat_norm"][j] = st.alpha_hat, np.sqrt(st.W_hat @ st.W_hat)
-            A["eta"][j], A["kappa"][j] = st.eta, st.kappa
-            NN["chi"][j] = chi_fn(q, qd, out.rho, out.rho_dot, true)[0]
-            NN["chi_hat"][j] = out.chi_hat
-            DI["matched"][j], DI["mismatched"][j] = tau_d
-            DI["push"][j] = pert[j, 5:7]
-            if not np.isfinite(out.tau) or abs(out.tau) > sim.tau_max:
-                C["tau_applied"][j] = np.nan  # nothing applied: the run stops here
-                return k + 1, _torque_reason(out.tau, sim, t), t
-            tau = pt.actuate(k, out.tau, pert[j])
-            C["tau_applied"][j] = tau
-            data.ctrl[self.act] = tau
-            data.qfrc_applied[vadr] = -tau_d + pert[j, 5:7] if pushes else -tau_d
-            for _ in range(sim.control_every):
-                mujoco.mj_step(self.model, data)
-            if _state_bad(data, qadr, vadr, sim, self.bad_qacc):
-                return k + 1, _state_reason(data.warning[self.bad_qacc].number, data.qpos, data.qvel,
-                                            sim, t, dt_c), t + dt_c
+            r = rows[j]
+            prow = pert[j]
+            measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, ytrue, y)
+            q, qd = y[0:2].copy(), y[2:4].copy()  # what the law sees
+            refrow = ref[j]
+            tau = _torque(step(t, q, qd, Reference(refrow.copy())), self.ctrl)
+            r[0] = t
+            r[c_q:c_q + 4] = ytrue
+            r[c_ref:c_ref + 6] = refrow
+            r[c_tau] = tau
+            if write_errors:  # the measured q, qdot; the reference is subtracted per chunk
+                r[c_qt:c_qt + 2] = y[0:2]
+                r[c_qdt:c_qdt + 2] = y[2:4]
+            if diag:
+                d = diagnostics()
+                for key, sl in diag:
+                    if key in d:
+                        r[sl] = d[key]
+                if chi_on:
+                    r[c_chi] = chi_fn(q, qd, d["rho"], d["rho_dot"], true)[0]
+            if dist_on:
+                td = dist_fn(t, true)
+                r[c_dist], r[c_dist + 1] = td
+            r[c_push:c_push + 2] = prow[P_PUSH:P_PUSH + 2]
+            if not np.isfinite(tau) or abs(tau) > tau_max:
+                r[c_app] = np.nan  # nothing applied: the run stops here
+                return k + 1, _torque_reason(tau, sim, t), t
+            u = actuate(k, tau, prow, pg, tbuf, lag)
+            r[c_app] = u
+            ctrl_arr[act] = u
+            if pushes:  # tau_d on the left of eq 50/52: qfrc_applied = -tau_d, pushes beside it
+                qfrc[v0] = -r[c_dist] + prow[P_PUSH]
+                qfrc[v1] = -r[c_dist + 1] + prow[P_PUSH + 1]
+            else:
+                qfrc[v0] = -r[c_dist]
+                qfrc[v1] = -r[c_dist + 1]
+            for _ in range(n_sub):
+                mj_step(model, data)
+            if warn[bad].number > 0 or check(qpos, qvel, qadr64, vadr64, state_max) != fk.OK:
+                return k + 1, _state_reason(warn[bad].number, qpos, qvel, sim, t, dt_c), t + dt_c
         return k1, "", None
+
+    def _fill_defaults(self, rows) -> None:
+        """The fields the law does not fill (the module docstring of control.base), per chunk."""
+        if not len(rows):
+            return
+        c, d = self.cols, self._defaults
+        col = lambda tp, f: rows[:, c[(tp, f)]]  # noqa: E731
+        if "/errors/q_tilde" in d:
+            rows[:, c[("/errors", "q_tilde")]] -= col("/reference", "q_d")
+            rows[:, c[("/errors", "qdot_tilde")]] -= col("/reference", "qdot_d")
+        if "/errors/delta" in d:
+            rows[:, c[("/errors", "delta")]] = np.nan
+        if "/control/tau_c" in d:
+            rows[:, c[("/control", "tau_c")]] = col("/control", "tau")
+        if not self._chi:
+            rows[:, c[("/nn", "chi")]] = np.nan
+        if "/nn/chi_hat" in d:
+            rows[:, c[("/nn", "chi_hat")]] = np.nan
+
+
+def _torque(tau, ctrl) -> float:
+    """A law's torque as a float; a one-line error when a law returns something else."""
+    try:
+        return float(tau)
+    except (TypeError, ValueError):
+        from umsnn_mj.errors import ConfigError
+
+        raise ConfigError(f"law {type(ctrl).__name__}: step returned {tau!r}; it must return the "
+                          f"torque as one float") from None
+
+
+class PlantIO:
+    """One control step's plumbing between a law and MjData, outside the compiled loop: what
+    the law measures (the perturbation channels on the true q, qdot) and what its command
+    becomes (delay, lag, limit, noise, ctrlrange; the disturbance -tau_d and the pushes through
+    qfrc_applied). The compiled loop does the same in ``run_chunk`` with the same functions
+    (:func:`umsnn_mj.control.fast.measure`, ``actuate``); the dm_control environment steps
+    through this object, so its observations and actions see every ``perturb.*`` channel."""
+
+    def __init__(self, cfg: RunConfig, model, *, chunk: int = CHUNK_STEPS):
+        from umsnn_mj.control import fast as fk
+
+        self.fk, self.cfg, self.plant = fk, cfg, get_plant(cfg.plant)
+        self.qadr, self.vadr = self.plant.addresses(model)
+        self.qadr64, self.vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
+        self.act = self.plant.actuator_id(model)
+        self.dt = cfg.sim.control_period
+        self.perturb = Perturbations(cfg, self.dt, clamp=ctrl_clamp(model, self.act))
+        self.pg = self.perturb.gains()
+        self._true = cfg.true_params()
+        self._rows = np.zeros((chunk, P_WIDTH))
+        self._k0 = -chunk  # first step of the rows in _rows
+        self.y, self.ytrue = np.zeros(4), np.zeros(4)
+
+    def prow(self, k: int) -> np.ndarray:
+        """Step k's noise and pushes (drawn chunk by chunk, in order)."""
+        n = len(self._rows)
+        if not (self._k0 <= k < self._k0 + n):
+            self._k0 = self._k0 + n if k == self._k0 + n else k
+            self.perturb.rows(self._k0, n, self._rows)
+        return self._rows[k - self._k0]
+
+    def measure(self, k: int, data) -> np.ndarray:
+        """[q, qdot] as the law sees it at step k (``self.ytrue``: the plant's)."""
+        self.fk.measure(k, data.qpos, data.qvel, self.qadr64, self.vadr64, self.prow(k), self.pg,
+                        self.perturb.mbuf, self.ytrue, self.y)
+        return self.y
+
+    def actuate(self, k: int, u: float, data) -> float:
+        """Apply the command u at step k: the actuator's torque into ctrl, -tau_d and the pushes
+        into qfrc_applied. Returns the torque applied."""
+        prow = self.prow(k)
+        tau = self.fk.actuate(k, float(u), prow, self.pg, self.perturb.tbuf, self.perturb.lag)
+        data.ctrl[self.act] = tau
+        td = (self.plant.module.disturbance(k * self.dt, self._true) if self.cfg.sim.disturbance
+              else np.zeros(2))
+        if self.perturb.pushes:
+            data.qfrc_applied[self.vadr] = -td + prow[P_PUSH:P_PUSH + 2]
+        else:
+            data.qfrc_applied[self.vadr] = -td
+        return tau
 
 
 def simulate(cfg: RunConfig, *, sinks=(), keep: bool | int = False, progress: bool = False,
-             model=None, fast: bool | None = None, stop=None) -> Rollout:
+             model=None, fast: bool | None = None, stop=None, controller: Controller | None = None) -> Rollout:
     """Run the closed loop for ``cfg`` (see :class:`Simulation` and :meth:`Simulation.run`)."""
-    return Simulation(cfg, model=model, fast=fast).run(sinks=sinks, keep=keep, progress=progress,
-                                                       stop=stop)
+    return Simulation(cfg, model=model, fast=fast, controller=controller).run(
+        sinks=sinks, keep=keep, progress=progress, stop=stop)
