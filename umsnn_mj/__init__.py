@@ -30,3 +30,23 @@ def _default_gl() -> None:
 
 
 _default_gl()
+
+# The public face, imported on first use (``import umsnn_mj`` stays light for the CLI):
+# simulate (the Python API), Controller and Reference (the law interface), check_controller
+# (is my law consistent?), resolve_law (the law registry), NominalModel, get_plant, read_log.
+_PUBLIC = {
+    "simulate": "umsnn_mj.api", "Result": "umsnn_mj.api", "make_config": "umsnn_mj.api",
+    "Controller": "umsnn_mj.control.base", "Reference": "umsnn_mj.control.base",
+    "check_controller": "umsnn_mj.control.base", "resolve_law": "umsnn_mj.control.registry",
+    "NominalModel": "umsnn_mj.plants", "get_plant": "umsnn_mj.plants",
+    "read_log": "umsnn_mj.log",
+}
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        import importlib
+
+        return getattr(importlib.import_module(_PUBLIC[name]), name)
+    raise AttributeError(f"module 'umsnn_mj' has no attribute {name!r}")

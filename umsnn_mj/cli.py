@@ -22,6 +22,7 @@ pendulum-driven cart (vibro-cart)."""
 EPILOG = """\
 examples:
   umsnn-mj run manipulator                      the paper's arm scenario, default preset
+  umsnn-mj run manipulator --law my_law.py:MyLaw  your own law on the same loop, log, metrics
   umsnn-mj run vibro-cart --duration 66 --video ten motion cycles, and a video of them
   umsnn-mj config manipulator                   every --set key: value, default, allowed, unit
   umsnn-mj run manipulator --live --realtime    watch it in Foxglove while it runs
@@ -44,6 +45,13 @@ def _plant_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("plant", choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}")
 
 
+def _law_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--law", default=None, metavar="LAW",
+                   help="adaptive-nn (the paper's, default), pd, computed-torque, an installed "
+                        "entry point (umsnn-mj laws), path/to/file.py:Class or package.module:Class; "
+                        "its parameters: --set law.<name>=value (umsnn-mj config PLANT --law LAW)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="umsnn-mj", description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -57,9 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON to PATH")
     p.add_argument("--states", type=int, default=200, help="random states per comparison (>= 100)")
     p.add_argument("--seed", type=int, default=0)
-    p = sub.add_parser("run", help="run the adaptive NN controller in closed loop, log every step")
+    p = sub.add_parser("run", help="run the adaptive NN controller (or any law) in closed loop, log every step")
     _plant_arg(p)
     p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    _law_arg(p)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. controller.K1=3, params.a2=0, sim.timestep=1e-4")
     p.add_argument("--duration", type=float, help="simulated seconds (sim.duration)")
@@ -105,7 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                                           "(noise, delay, lag, saturation, pushes, model error)")
     _plant_arg(p)
     p.add_argument("--laws", default=None,
-                   help="comma-separated: paper, theorem1, pd, computed-torque (default: all)")
+                   help="comma-separated: paper, theorem1, pd, computed-torque (default: these four), "
+                        "or any law as --law takes it (file.py:Class, module:Class, an entry point)")
     p.add_argument("--quick", action="store_true",
                    help="3 levels x 2 seeds, 20 s arm runs (into runs/robustness/<plant>-quick)")
     p.add_argument("--seeds", type=int, default=None,
@@ -148,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "default, allowed values and unit")
     _plant_arg(p)
     p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    _law_arg(p)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field (as for run)")
     p.add_argument("--json", action="store_true", help="the resolved config as JSON (config.json's form)")
@@ -161,6 +172,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("pictures", help="the README's images from fresh runs (a frame of each "
                                         "plant, the tracking and travel figures)")
     p.add_argument("-o", "--out", default="docs/images", help="folder (default docs/images)")
+
+    p = sub.add_parser("laws", help="the laws the registry knows (built-in and installed), and how "
+                                    "to name your own")
+    p = sub.add_parser("check-law", help="is a law consistent? its interface, finite torques, reset, "
+                                         "and its compiled step against its readable one")
+    p.add_argument("law", help="as --law takes it")
+    p.add_argument("--plant", default="manipulator", choices=PLANT_NAMES)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="law.NAME=VALUE",
+                   help="a parameter of the law")
+    p = sub.add_parser("leaderboard", help="every scorecard under runs/robustness (or FOLDERS) in one "
+                                           "ranked table (markdown, csv) and a figure per plant")
+    p.add_argument("folders", nargs="*", help="scorecard folders or folders holding them "
+                                              "(default runs/robustness)")
+    p.add_argument("-o", "--out", default=None, help="folder to write (default runs/leaderboard)")
+    p.add_argument("--force", action="store_true", help="replace an earlier leaderboard there")
 
     p = sub.add_parser("report", help="run the presets and write runs/report/REPORT.md")
     p.add_argument("--out", default="runs/report")
@@ -200,6 +226,8 @@ def _dispatch(args) -> int:
             get_plant(name)
         return crosscheck_cli(plants=args.plant or list(PLANT_NAMES), json_path=args.json,
                               n_states=args.states, seed=args.seed)
+    if getattr(args, "law", None) and args.command in ("run", "config"):
+        args.overrides.insert(0, f"law={args.law}")
     if args.command == "run":
         from umsnn_mj.sim.run import run_cli
 
@@ -289,6 +317,18 @@ def _dispatch(args) -> int:
         for p in make_pictures(args.out):
             print(p)
         return 0
+    if args.command == "laws":
+        from umsnn_mj.control.registry import laws_cli
+
+        return laws_cli()
+    if args.command == "check-law":
+        from umsnn_mj.control.base import check_law_cli
+
+        return check_law_cli(args.law, plant=args.plant, overrides=args.overrides)
+    if args.command == "leaderboard":
+        from umsnn_mj.studies.leaderboard import leaderboard_cli
+
+        return leaderboard_cli(args.folders, out=args.out, force=args.force)
     if args.command == "report":
         from umsnn_mj.viz.report import report_cli
 

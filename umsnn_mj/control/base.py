@@ -230,3 +230,20 @@ def check_controller(law, plant: str = "manipulator", *, preset: str = "default"
                                       f"disagree on {tp} {f}")
         out["compiled"] = True
     return out
+
+
+def check_law_cli(law: str, *, plant: str, overrides=()) -> int:
+    """``umsnn-mj check-law LAW``: :func:`check_controller`, one line per check passed."""
+    from umsnn_mj.sim.config import _split
+
+    params = {}
+    for item in overrides:
+        k, v = _split(item)
+        if not k.startswith("law."):
+            raise ConfigError(f"--set {k}: check-law takes the law's parameters only (law.<name>)")
+        params[k[4:]] = v
+    out = check_controller(law, plant, params=params)
+    print(f"{out['law']} on {plant}: interface ok; finite torques on {out['states']} random states; "
+          f"same torques after reset" + ("; compiled step == readable step" if out["compiled"] else
+                                         "; no compiled step (the loop calls its step)"))
+    return 0

@@ -491,6 +491,22 @@ MJ_STEP = _mj_step_cfunc()
 
 
 @numba.njit(cache=True, nogil=True)
+def apply_command(k, u, prow, pg, tbuf, lag, ctrl, act, qfrc, vadr, td0, td1):
+    """The actuation half of a control step whose law ran in Python (as in run_chunk): the
+    applied torque for the command u into ctrl, -tau_d and the pushes into qfrc_applied.
+    Returns the applied torque."""
+    tau = actuate(k, u, prow, pg, tbuf, lag)
+    ctrl[act] = tau
+    if pg[PG_PUSH] > 0.5:
+        qfrc[vadr[0]] = -td0 + prow[5]
+        qfrc[vadr[1]] = -td1 + prow[6]
+    else:
+        qfrc[vadr[0]] = -td0
+        qfrc[vadr[1]] = -td1
+    return tau
+
+
+@numba.njit(cache=True, nogil=True)
 def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
               vadr, ctrl, act, qfrc, ref, g, centres, zmap, st, p, rec, w, pert, pg, mbuf, tbuf, lag, bg,
               pn):

@@ -176,3 +176,18 @@ def _load_file(path: str, mtime: float):
         sys.modules.pop(name, None)
         raise ConfigError(f"law file {path}: {type(exc).__name__}: {exc}") from None
     return module
+
+
+def laws_cli() -> int:
+    """``umsnn-mj laws``: the built-in and installed laws, and how to name a law of one's own."""
+    print("built-in:")
+    for name, target in BUILTINS.items():
+        cls = _import_attr(target, name)
+        print(f"  {name:<18} {(cls.__doc__ or '').strip().splitlines()[0]}")
+    eps = _entry_points()
+    print(f"installed (entry-point group {ENTRY_POINT_GROUP}):" + ("" if eps else " none"))
+    for name, target in sorted(eps.items()):
+        print(f"  {name:<18} {target}")
+    print("your own: --law path/to/file.py:Class or --law package.module:Class "
+          "(a umsnn_mj.Controller subclass; see examples/laws/)")
+    return 0

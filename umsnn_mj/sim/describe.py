@@ -88,11 +88,21 @@ def describe(cfg: RunConfig) -> list[dict]:
     top = _hints(RunConfig)
     comments = field_comments(RunConfig)
     for f in dataclasses.fields(RunConfig):
-        if f.name in sections or f.name in ("plant", "preset"):
+        if f.name in sections or f.name in ("plant", "preset", "law_params"):
             continue
         rows.append({"key": f.name if f.name != "model_error_pct" else "model_error_pct.<field>",
                      "value": _fmt(getattr(cfg, f.name)), "default": _fmt(_default(f)),
                      "allowed": allowed(top[f.name]), "description": comments.get(f.name, "")})
+    from umsnn_mj.control.registry import resolve_law
+
+    spec = resolve_law(cfg.law)
+    if spec.section == "law_params" and spec.cls.Params is not None:  # the law's own: law.<field>
+        obj = spec.params(cfg)
+        hints, comments = _hints(spec.cls.Params), field_comments(spec.cls.Params)
+        for f in dataclasses.fields(spec.cls.Params):
+            rows.append({"key": f"law.{f.name}", "value": _fmt(getattr(obj, f.name)),
+                         "default": _fmt(_default(f)), "allowed": allowed(hints[f.name]),
+                         "description": comments.get(f.name, "")})
     for name, obj in sections.items():
         cls = type(obj)
         hints = _hints(cls)
@@ -114,8 +124,13 @@ def config_cli(*, plant: str, preset: str, overrides, as_json: bool = False) -> 
     rows = describe(cfg)
     w = {k: max(len(k), *(len(r[k]) for r in rows)) for k in ("key", "value", "default")}
     wa = min(34, max(len("allowed"), *(len(r["allowed"]) for r in rows)))
-    print(f"{plant} / {preset}: every key --set takes (value: as resolved; * differs from the "
-          f"field's default)\n")
+    from umsnn_mj.control.registry import resolve_law
+
+    spec = resolve_law(cfg.law)
+    where = ("law.<name> = the law's own parameters" if spec.section == "law_params"
+             else f"law.<name> = {spec.section}.<name>")
+    print(f"{plant} / {preset}, law {spec.name}: every key --set takes (value: as resolved; * differs "
+          f"from the field's default; {where})\n")
     print(f"  {'key':<{w['key']}}  {'value':<{w['value']}}  {'default':<{w['default']}}  "
           f"{'allowed':<{wa}}  description (unit first)")
     for r in rows:

@@ -344,7 +344,8 @@ def start_live(cfg: RunConfig, model, *, port: int = 8765, realtime: bool = Fals
 
 
 def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool = True,
-               log: bool = True, stop=None, live: dict | None = None) -> tuple[Path, Rollout, dict]:
+               log: bool = True, stop=None, live: dict | None = None,
+               sinks=()) -> tuple[Path, Rollout, dict]:
     """Simulate ``cfg`` into a run directory (see the module docstring); returns
     (dir, rollout, metrics). A run stopped by ``stop()`` returns normally (its dir is
     ``.incomplete``); one stopped by an exception raises :class:`RunStoppedError` (or the
@@ -367,13 +368,13 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
               file=sys.stderr)
     try:
         return _run_in_dir(cfg, run_dir, model, xml, sim, progress=progress, log=log, stop=stop,
-                           live=server, t_start=t_start, age=age)
+                           live=server, t_start=t_start, age=age, sinks=sinks)
     finally:
         if server is not None:
             server.close()
 
 
-def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age):
+def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age, sinks=()):
     partial = run_dir.with_name(run_dir.name + SUFFIX_PARTIAL)
     created = _make_dir(partial)
     if log:
@@ -387,9 +388,9 @@ def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_s
         _write_json(partial / "config.json", cfg.to_dict())
         if log:
             rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml,
-                                      progress=progress, stop=stop, sim=sim, live=live)
+                                      progress=progress, stop=stop, sim=sim, live=live, sinks=sinks)
         else:
-            rollout = sim.run(progress=progress, stop=stop)
+            rollout = sim.run(progress=progress, stop=stop, sinks=sinks)
     except BaseException as exc:  # noqa: BLE001 - the data is kept, then the error reported
         error = exc
         rollout = getattr(exc, "rollout", None) or sim.result(stopped_by=_describe(exc)[0],

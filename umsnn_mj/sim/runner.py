@@ -379,40 +379,40 @@ class Simulation:
 
     def _plain_steps(self, k0, k1, ref, rows, pert):
         fk, cfg, sim, data, model, dt_c, pt = self._fk, self.cfg, self.sim, self.data, self.model, self.dt_c, self.perturb
-        rows[:k1 - k0] = 0.0
+        n = k1 - k0
+        rows[:n] = 0.0
         cols, diag, chi_on = self.cols, self._diag, self._chi
-        c_q, c_ref, c_qt, c_qdt = (cols[("/state", "q")].start, cols[("/reference", "q_d")].start,
-                                   cols[("/errors", "q_tilde")].start, cols[("/errors", "qdot_tilde")].start)
+        c_q, c_qt = cols[("/state", "q")].start, cols[("/errors", "q_tilde")].start
         c_tau, c_app = cols[("/control", "tau")].start, cols[("/control", "tau_applied")].start
         c_chi, c_dist = cols[("/nn", "chi")].start, cols[("/disturbance", "matched")].start
-        c_push = cols[("/disturbance", "push")].start
-        write_errors = "/errors/q_tilde" in self._defaults
+        # what depends on t alone, for the whole chunk: time, reference, disturbance, pushes
+        t_all = np.arange(k0, k1) * dt_c
+        rows[:n, 0] = t_all
+        rows[:n, cols[("/reference", "q_d")].start:cols[("/reference", "qddot_d")].stop] = ref[:n]
         true = cfg.true_params()
-        chi_fn, dist_fn = self.plant.module.chi, self.plant.module.disturbance
-        step, diagnostics = self.ctrl.step, self.ctrl.diagnostics
+        if sim.disturbance:
+            rows[:n, c_dist:c_dist + 2] = self.plant.module.disturbance(t_all, true).T
+        rows[:n, cols[("/disturbance", "push")]] = pert[:n, P_PUSH:P_PUSH + 2]
+        chi_fn = self.plant.module.chi
+        step, diagnostics, ctrl = self.ctrl.step, self.ctrl.diagnostics, self.ctrl
         qpos, qvel, ctrl_arr, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
-        qadr, vadr, qadr64, vadr64 = self.qadr, self.vadr, self._qadr64, self._vadr64
-        v0, v1, act, n_sub, tau_max = int(vadr[0]), int(vadr[1]), self.act, sim.control_every, sim.tau_max
+        qadr64, vadr64, act, n_sub, tau_max = self._qadr64, self._vadr64, self.act, sim.control_every, sim.tau_max
         pg, mbuf, tbuf, lag = self._pgains, pt.mbuf, pt.tbuf, pt.lag
-        y, ytrue, measure, actuate, check = self._y, self._ytrue, fk.measure, fk.actuate, fk.check_state
-        warn, bad, state_max, mj_step = data.warning, self.bad_qacc, sim.state_max, mujoco.mj_step
-        dist_on, pushes = sim.disturbance, pt.pushes
+        measure, apply, check, OK = fk.measure, fk.apply_command, fk.check_state, fk.OK
+        warn, bad, state_max, mj_step = data.warning.number, self.bad_qacc, sim.state_max, mujoco.mj_step
         for k in range(k0, k1):
             j = k - k0
-            t = k * dt_c
             r = rows[j]
             prow = pert[j]
-            measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, ytrue, y)
-            q, qd = y[0:2].copy(), y[2:4].copy()  # what the law sees
-            refrow = ref[j]
-            tau = _torque(step(t, q, qd, Reference(refrow.copy())), self.ctrl)
-            r[0] = t
-            r[c_q:c_q + 4] = ytrue
-            r[c_ref:c_ref + 6] = refrow
+            # the plant's state into /state, what the law sees into /errors (the reference is
+            # subtracted per chunk, unless the law fills /errors itself)
+            y = r[c_qt:c_qt + 4]
+            measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, r[c_q:c_q + 4], y)
+            q, qd = y[0:2].copy(), y[2:4].copy()
+            tau = step(k * dt_c, q, qd, Reference(ref[j].copy()))
+            if type(tau) is not float:
+                tau = _torque(tau, ctrl)
             r[c_tau] = tau
-            if write_errors:  # the measured q, qdot; the reference is subtracted per chunk
-                r[c_qt:c_qt + 2] = y[0:2]
-                r[c_qdt:c_qdt + 2] = y[2:4]
             if diag:
                 d = diagnostics()
                 for key, sl in diag:
@@ -420,26 +420,16 @@ class Simulation:
                         r[sl] = d[key]
                 if chi_on:
                     r[c_chi] = chi_fn(q, qd, d["rho"], d["rho_dot"], true)[0]
-            if dist_on:
-                td = dist_fn(t, true)
-                r[c_dist], r[c_dist + 1] = td
-            r[c_push:c_push + 2] = prow[P_PUSH:P_PUSH + 2]
-            if not np.isfinite(tau) or abs(tau) > tau_max:
+            if not abs(tau) <= tau_max:  # also NaN
                 r[c_app] = np.nan  # nothing applied: the run stops here
-                return k + 1, _torque_reason(tau, sim, t), t
-            u = actuate(k, tau, prow, pg, tbuf, lag)
-            r[c_app] = u
-            ctrl_arr[act] = u
-            if pushes:  # tau_d on the left of eq 50/52: qfrc_applied = -tau_d, pushes beside it
-                qfrc[v0] = -r[c_dist] + prow[P_PUSH]
-                qfrc[v1] = -r[c_dist + 1] + prow[P_PUSH + 1]
-            else:
-                qfrc[v0] = -r[c_dist]
-                qfrc[v1] = -r[c_dist + 1]
+                return k + 1, _torque_reason(tau, sim, k * dt_c), k * dt_c
+            r[c_app] = apply(k, tau, prow, pg, tbuf, lag, ctrl_arr, act, qfrc, vadr64, r[c_dist],
+                             r[c_dist + 1])
             for _ in range(n_sub):
                 mj_step(model, data)
-            if warn[bad].number > 0 or check(qpos, qvel, qadr64, vadr64, state_max) != fk.OK:
-                return k + 1, _state_reason(warn[bad].number, qpos, qvel, sim, t, dt_c), t + dt_c
+            if warn[bad] > 0 or check(qpos, qvel, qadr64, vadr64, state_max) != OK:
+                t = k * dt_c
+                return k + 1, _state_reason(warn[bad], qpos, qvel, sim, t, dt_c), t + dt_c
         return k1, "", None
 
     def _fill_defaults(self, rows) -> None:

@@ -34,9 +34,9 @@ that succeeded; the overall score is the mean of the family scores. Output in
 family (success against level, one line per law) and ``scores.png``; the sweep itself
 (resumable; local pool or Ray) in ``sweep/``.
 
-How to add a law: give it a name in :data:`LAWS` with the preset and overrides that
-select it (e.g. ``("default", ["law=my-law"])`` once ``my-law`` is a ``law=`` choice of
-:mod:`umsnn_mj.control.baselines`), and run ``umsnn-mj robustness PLANT --laws ...,my-law``.
+Any law of the registry takes part as it is spelt for ``run --law``: ``umsnn-mj robustness
+PLANT --laws paper,pd,my_law.py:MyLaw`` (``paper`` and ``theorem1`` are the paper's law on its
+presets, :data:`LAWS`); it then runs on the plant's default preset.
 """
 
 from __future__ import annotations
@@ -158,13 +158,14 @@ def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: fl
     from umsnn_mj.studies.spec import parse_spec
 
     task = TASKS[plant]
-    unknown = [law for law in laws if law not in LAWS[plant]]
-    if unknown:
-        raise ConfigError(f"unknown law(s) {', '.join(unknown)}: allowed {', '.join(LAWS[plant])}")
+    entries = {law_name(plant, law): law_entry(plant, law) for law in laws}
+    if len(entries) != len(laws):
+        raise ConfigError(f"laws {', '.join(laws)}: two of them have the same name")
+    laws = list(entries)
     rows = plan(plant, laws, quick=quick, seeds=seeds)
     variants = []
     for i, r in enumerate(rows):
-        preset, extra = LAWS[plant][r["law"]]
+        preset, extra = entries[r["law"]]
         v = {"name": f"{i:04d}/{r['law']}/{r['family']}/{r['level']}/{r['seed']}", "preset": preset,
              "seed": r["seed"]}
         for o in extra:
@@ -180,6 +181,32 @@ def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: fl
            "base": {"sim.settle_time": task["settle_time"], "log.scene": False},
            "out": str(out), "variants": variants}
     return parse_spec(raw, source=f"robustness {plant}"), rows
+
+
+def law_name(plant: str, law: str) -> str:
+    """A scorecard law's name in its tables: a named variant as it is, a registry law by its
+    name (a law file's class by its ``name`` or class name, not its path)."""
+    if law in LAWS[plant]:
+        return law
+    from umsnn_mj.control.registry import resolve_law
+
+    return resolve_law(law_entry(plant, law)[1][0].split("=", 1)[1]).name
+
+
+def law_entry(plant: str, law: str) -> tuple[str, list[str]]:
+    """The preset and overrides of a scorecard law: a named variant of :data:`LAWS` (the paper's
+    law as ``paper``, ``theorem1``), or any law of the registry (a built-in name, an entry point,
+    ``file.py:Class``, ``module:Class``) on the default preset."""
+    if law in LAWS[plant]:
+        return LAWS[plant][law]
+    from umsnn_mj.control.registry import allowed_text, resolve_law
+
+    try:
+        spec = resolve_law(law)
+    except ConfigError as exc:
+        raise ConfigError(f"{exc}; or a scorecard name: {', '.join(LAWS[plant])} "
+                          f"(allowed: {allowed_text()})") from None
+    return "default", [f"law={spec.spec}"]
 
 
 def nominal_travel(plant_cfg) -> float:
@@ -340,6 +367,7 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
         root = root.with_name(root.name + "-quick") if out is None else root
     root.mkdir(parents=True, exist_ok=True)
     spec, rows = build_spec(plant, laws, quick=quick, out=root / "sweep", duration=duration, seeds=seeds)
+    laws = list(dict.fromkeys(r["law"] for r in rows))  # as the tables name them
     run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress)
     man = read_manifest(root / "sweep")
     by_index = {r["index"]: r for r in result_rows(root / "sweep", man)}
