@@ -1,4 +1,5 @@
-"""The numba fast path against the readable law: same trajectory (mujoco's rollout_test pattern)."""
+"""The numba fast path against the readable law: the same trajectory, bit for bit (mujoco's
+rollout_test pattern)."""
 
 import numpy as np
 import pytest
@@ -60,9 +61,9 @@ def test_fast_matches_plain(plant, preset, extra):
     assert a.n_steps == b.n_steps and a.diverged == b.diverged and a.reason == b.reason
     for topic in a.topics:
         for k, v in a.topics[topic].items():
-            # same equations; only the order of floating-point sums differs (BLAS dot vs loop)
-            np.testing.assert_allclose(v, b.topics[topic][k], rtol=1e-9, atol=1e-11,
-                                       err_msg=f"{topic} {k}")
+            # each equation is written once (control.equations, the plants' compiled terms, the
+            # perturbation channels) and both paths call it: the same bits, not just close
+            np.testing.assert_array_equal(v, b.topics[topic][k], err_msg=f"{topic} {k}")
 
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])

@@ -190,6 +190,23 @@ def test_chi_identity(plant):
 
 
 @pytest.mark.parametrize("plant", list(PLANTS))
+def test_compiled_terms_are_the_matrices(plant):
+    """The compiled D and h (what laws on the nominal model use, NominalModel.terms) equal
+    mass_matrix and bias + K q + friction."""
+    mod = get_plant(plant).module
+    p = _params(plant)
+    q, qd, _, _ = _random_args(plant, np.random.default_rng(4))
+    out = np.empty(6)
+    for i in range(len(q)):
+        mod.terms(np.asarray(q[i], dtype=float), np.asarray(qd[i], dtype=float), mod.pack_params(p), out)
+        h = mod.bias(q[i], qd[i], p) + mod.friction(qd[i], p)
+        if plant == "vibro-cart":
+            h = h + mod.stiffness(q[i], p)
+        np.testing.assert_allclose(out[0:4].reshape(2, 2), mod.mass_matrix(q[i], p), rtol=0, atol=IDENTITY_TOL)
+        np.testing.assert_allclose(out[4:6], h, rtol=0, atol=IDENTITY_TOL)
+
+
+@pytest.mark.parametrize("plant", list(PLANTS))
 def test_mass_matrix_symmetric_positive_definite(plant):
     mod = get_plant(plant).module
     p = _params(plant)

@@ -41,7 +41,8 @@ Choices the paper leaves open (each a ControllerConfig field, defaults documente
     rescale depended on the order of a floating-point sum);
   * W_N, alpha_hat(0), eta(0), the RBF layout are not given (see ControllerConfig and
     :mod:`umsnn_mj.control.rbf`: diagonal or random centres, optional per-dimension scaling of z).
-States are integrated with explicit Euler at the control period.
+States are integrated with explicit Euler at the control period. Each equation is written once,
+in :mod:`umsnn_mj.control.equations` (compiled; the fast loop calls the same functions).
 
 Deviations from the printed law for long runs (issue 9), each a switch, all off by default
 (off = the law above, bit for bit). The printed law diverges at 340 s on the default arm: q2
@@ -72,11 +73,10 @@ from typing import Literal
 
 import numpy as np
 
+from umsnn_mj.control import equations as eq
 from umsnn_mj.control import rbf
+from umsnn_mj.control.equations import BALL_RTOL  # noqa: F401  (re-exported)
 from umsnn_mj.errors import ConfigError
-
-
-BALL_RTOL = 1e-9  # relative tolerance of "tr(W^T W) = W_N" in the projection's case test
 Z10 = tuple[float, float, float, float, float, float, float, float, float, float]  # one per z entry
 
 
@@ -211,23 +211,33 @@ def odd_root(x: float, n: int) -> float:
 class AdaptiveNNController:
     """Theorem 1 / Theorem 2 for a two-DOF plant with one actuator (q = [q_c, q_n]).
 
-    ``regressor(q, qd, rho, rho_dot, g)`` is the plant's collocated Y_c; ``alpha_nominal``
-    the nominal model's alpha (used only when ``alpha_hat0="nominal"``). The controller
-    sees measured q, qdot, time and the reference, nothing else.
+    One method per equation, in the order of Sec. 3; each calls the equation's one
+    definition in :mod:`umsnn_mj.control.equations` (compiled by numba, and called by the
+    compiled loop too, so both paths agree bit for bit). ``regressor(q, qd, rho, rho_dot, g)``
+    is the plant's collocated Y_c (the equations call the same function by ``plant_code``: 0
+    the arm, 1 the cart; default from ``n_alpha``); ``alpha_nominal`` the nominal model's alpha
+    (used only when ``alpha_hat0="nominal"``). The controller sees measured q, qdot, time and
+    the reference, nothing else.
     """
 
     def __init__(self, cfg: ControllerConfig, *, regressor, n_alpha: int, dt: float,
-                 alpha_nominal: np.ndarray | None = None):
+                 alpha_nominal: np.ndarray | None = None, plant_code: int | None = None):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigError(f"control period {dt!r}: must be > 0")
         self.cfg = cfg
         self.dt = float(dt)
         self._regressor = regressor
         self.n_alpha = n_alpha
+        self.plant_code = int(plant_code if plant_code is not None else (0 if n_alpha == 5 else 1))
+        self.g = eq.pack_gains(cfg)
+        self.g[eq.G_DT], self.g[eq.G_PLANT] = self.dt, self.plant_code
         self.Lambda = np.asarray(cfg.Lambda, dtype=float)
         self.centres = rbf.centres(cfg.rbf_layout, cfg.n_nodes, cfg.rbf_span, seed=cfg.rbf_seed)
         self.z_offset = np.asarray(cfg.rbf_offset, dtype=float)
         self.z_scale = np.asarray(cfg.rbf_scale, dtype=float)
+        self._zmap = np.vstack((self.z_offset, self.z_scale))
+        self._zs, self._phi = np.zeros(rbf.Z_DIM), np.zeros(cfg.n_nodes)
+        self._da, self._dw = np.zeros(n_alpha), np.zeros(cfg.n_nodes)
         if cfg.alpha_hat0 == "nominal":
             if alpha_nominal is None:
                 raise ConfigError("controller.alpha_hat0 = 'nominal' needs a nominal model")
@@ -241,171 +251,107 @@ class AdaptiveNNController:
     # --- building blocks, one per equation -------------------------------------------------
     def sgn(self, x: float) -> float:
         """sgn() of 25b/40b, or its tanh boundary layer."""
-        if self.cfg.sign == "tanh":
-            return float(np.tanh(x / self.cfg.sign_eps))
-        return float(np.sign(x))
+        return float(eq.sgn(self.g, float(x)))
 
     def filtered_errors(self, q, qd, q_d, qdot_d, qddot_d):
         """Eqs (17), (19), (20); with wrap_qn the passive angle error is taken in [-pi, pi)."""
-        q_tilde = q - q_d
-        if self.cfg.wrap_qn:
-            q_tilde = q_tilde.copy()
-            q_tilde[1] = wrap_angle(q_tilde[1])
-        qdot_tilde = qd - qdot_d
-        rho = qdot_d - self.Lambda * q_tilde
-        rho_dot = qddot_d - self.Lambda * qdot_tilde
-        delta = qd - rho
+        ref = np.concatenate((q_d, qdot_d, qddot_d)).astype(float)
+        out = np.zeros((5, 2))
+        eq.filtered_errors(self.g, np.asarray(q, dtype=float), np.asarray(qd, dtype=float), ref,
+                           out[0], out[1], out[2], out[3], out[4])
+        q_tilde, qdot_tilde, rho, rho_dot, delta = out
         return q_tilde, qdot_tilde, rho, rho_dot, delta
 
     def Y_c(self, q, qd, rho, rho_dot) -> np.ndarray:
         """Collocated regressor (plant's, corrected; times regressor_sign)."""
-        return self.cfg.regressor_sign * self._regressor(q, qd, rho, rho_dot, self.cfg.g_model)
+        Y = np.zeros(self.n_alpha)
+        f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+        eq.regressor(self.plant_code, f(q), f(qd), f(rho), f(rho_dot), self.g[eq.G_GMODEL],
+                     self.g[eq.G_YSIGN], Y)
+        return Y
 
     def xi(self, delta_c: float) -> float:
         """Eq (40c): xi = beta_m tanh(n eta_r beta_m delta_c / rho)."""
-        c = self.cfg
-        if not c.use_xi:
-            return 0.0
-        return float(c.beta_m * np.tanh(c.n * c.eta_r * c.beta_m * delta_c / c.rho))
+        return float(eq.xi(self.g, float(delta_c)))
 
     def tau_n(self, delta_c: float, delta_n: float) -> float:
         """Eq (40b): -sgn(delta_c)|delta_n||eta| - K2 sgn(delta_c)|delta_n|; with tau_n_max > 0
         the magnitude is saturated: -sgn(delta_c) min(|delta_n|(|eta| + K2), tau_n_max)."""
-        c = self.cfg
-        if not c.use_tau_n:
-            return 0.0
-        s = self.sgn(delta_c)
-        if c.tau_n_max > 0.0:
-            return -s * min(abs(delta_n) * (abs(self.state.eta) + c.K2), c.tau_n_max)
-        return -s * abs(delta_n) * abs(self.state.eta) - c.K2 * s * abs(delta_n)
+        return float(eq.tau_n(self.g, float(delta_c), float(delta_n), float(self.state.eta)))
 
     def mu(self, t: float) -> float:
         """mu(t) with finite integral (Theorem 1, eqs 25e, 25f)."""
-        return self.cfg.mu0 * np.exp(-self.cfg.mu_decay * t)
+        return float(eq.mu(self.g, float(t)))
 
     def zeta(self, delta_n: float, t: float) -> float:
         """Eq (25e): zeta = -delta_n kappa / (|delta_n| + mu)."""
-        return -delta_n * self.state.kappa / (abs(delta_n) + self.mu(t))
-
-    def eta_bracket(self, delta_n: float, chi_hat: float, t: float) -> float:
-        """The bracket of eq (40d), or of (25d) with delta_n zeta (Theorem 1)."""
-        c = self.cfg
-        bracket = -c.K3 * delta_n**2 - abs(delta_n) * chi_hat
-        if c.theorem == 1 and c.use_zeta:
-            bracket += delta_n * self.zeta(delta_n, t)
-        return bracket
-
-    def eta_frozen(self, delta_n: float) -> bool:
-        """eta does not move: use_eta off, or inside the dead zone |delta_n| <= eta_deadzone."""
-        c = self.cfg
-        return not c.use_eta or (c.eta_deadzone > 0.0 and abs(delta_n) <= c.eta_deadzone)
-
-    def eta_leakage(self, delta_n: float) -> float:
-        """-eta_leak eta - eta_emod |delta_n| eta (sigma- and e-modification; 0 when off)."""
-        c = self.cfg
-        return -c.eta_leak * self.state.eta - c.eta_emod * abs(delta_n) * self.state.eta
+        return float(eq.zeta(self.g, float(delta_n), float(self.state.kappa), float(t)))
 
     def eta_dot(self, delta_n: float, chi_hat: float, t: float) -> float:
         """Eq (40d) (Theorem 2) or (25d) (Theorem 1, with delta_n zeta), plus the leakage
-        terms when switched on."""
-        c = self.cfg
-        if self.eta_frozen(delta_n):
-            return 0.0
-        d = odd_root(self.state.eta, c.n) * self.eta_bracket(delta_n, chi_hat, t)
-        if c.eta_leak > 0.0 or c.eta_emod > 0.0:
-            d += self.eta_leakage(delta_n)
-        return d
+        terms when switched on; 0 while eta is frozen (use_eta off, or in the dead zone)."""
+        st = self.state
+        return float(eq.eta_dot(self.g, float(st.eta), float(delta_n), float(chi_hat),
+                                float(st.kappa), float(t)))
 
     def eta_next(self, delta_n: float, chi_hat: float, t: float) -> float:
         """eta after one control period: Euler on eta_dot, or (eta_step="exact") the fractional
         part of 40d integrated exactly with the bracket b held over the step,
         |eta|+ = max(0, |eta|^(1-p) + (1-p) b dt)^(1/(1-p)), p = 1/(2n+1), the leakage terms by
         Euler; then the clip to |eta| <= eta_max when on."""
-        c = self.cfg
-        eta = self.state.eta
-        if self.eta_frozen(delta_n):
-            new = eta
-        elif c.eta_step == "exact":
-            p = 1.0 / (2 * c.n + 1)
-            m = abs(eta) ** (1.0 - p) + (1.0 - p) * self.eta_bracket(delta_n, chi_hat, t) * self.dt
-            new = float(np.sign(eta)) * max(m, 0.0) ** (1.0 / (1.0 - p))
-            if c.eta_leak > 0.0 or c.eta_emod > 0.0:
-                new += self.dt * self.eta_leakage(delta_n)
-        else:
-            new = eta + self.dt * self.eta_dot(delta_n, chi_hat, t)
-        if c.eta_max > 0.0:
-            new = min(max(new, -c.eta_max), c.eta_max)
-        return new
+        st = self.state
+        return float(eq.eta_next(self.g, float(st.eta), float(delta_n), float(chi_hat),
+                                 float(st.kappa), float(t)))
 
     def kappa_dot(self, delta_n: float, t: float) -> float:
-        """Eq (25f)."""
-        return delta_n**2 / (abs(delta_n) + self.mu(t))
+        """Eq (25f): delta_n^2 / (|delta_n| + mu) (the step uses it with Theorem 1 only)."""
+        return float(delta_n**2 / (abs(delta_n) + self.mu(t)))
 
     def alpha_hat_dot(self, Y: np.ndarray, delta_c: float) -> np.ndarray:
         """Eq (25c) (Theorem 1) or eq (34) with leakage to alpha_hat(0) (Theorem 2)."""
-        c = self.cfg
-        if not c.use_alpha_adapt:
-            return np.zeros_like(Y)
-        d = -c.Gamma * Y * delta_c
-        if c.theorem == 2:
-            d -= c.Gamma_p * (self.state.alpha_hat - self.state.alpha_anchor)
+        st, d = self.state, np.zeros(self.n_alpha)
+        eq.alpha_dot(self.g, st.alpha_hat, st.alpha_anchor, np.asarray(Y, dtype=float), float(delta_c), d)
         return d
 
     def W_hat_dot(self, phi: np.ndarray, delta_n: float) -> np.ndarray:
         """Eq (28) (Theorem 1) or eq (40e) (Theorem 2), with the chosen projection labels."""
-        c = self.cfg
-        W = self.state.W_hat
-        d = c.Upsilon * phi * delta_n
-        if c.theorem == 2:
-            d -= c.beta * c.Upsilon * abs(delta_n) * W
-        if c.projection != "off":
-            on_ball = W @ W >= c.W_N * (1.0 - BALL_RTOL)
-            s = delta_n * (W @ phi)
-            outwards = s > 0.0
-            apply = outwards if c.projection == "proof" else not outwards
-            if on_ball and apply:
-                d -= delta_n * (W @ phi) * c.Upsilon * W / c.W_N
+        d = np.zeros(self.cfg.n_nodes)
+        eq.w_dot(self.g, self.state.W_hat, np.asarray(phi, dtype=float), float(delta_n), d)
         return d
 
-    def W_hat_next(self, d_W: np.ndarray) -> np.ndarray:
-        """W_hat after one Euler step along d_W, rescaled onto the ball tr(W^T W) <= W_N in
-        the "proof" mode (the discrete step never lands on the ball's surface exactly)."""
-        c = self.cfg
-        W = self.state.W_hat + self.dt * d_W
-        if c.projection == "proof":
-            nrm2 = W @ W
-            if nrm2 > c.W_N:
-                W = W * np.sqrt(c.W_N / nrm2)
-        return W
+    def chi_hat(self, q_tilde, qdot_tilde, ref) -> float:
+        """Eqs (22), (10), (11): chi_hat = W_hat^T phi(s), s the scaled input; phi is kept in
+        ``self.phi`` for the weights' step."""
+        return float(eq.rbf(self.g, q_tilde, qdot_tilde, ref, self.centres, self._zmap,
+                            self.state.W_hat, self._zs, self._phi))
+
+    @property
+    def phi(self) -> np.ndarray:
+        """The basis of the last chi_hat (eq 10)."""
+        return self._phi
 
     # --- one control step ---------------------------------------------------------------
     def step(self, t: float, q, qd, q_d, qdot_d, qddot_d) -> ControlOutput:
-        """Torque for measured (q, qd) at time t; advances the controller's state by dt."""
-        c = self.cfg
-        st = self.state
+        """Torque for measured (q, qd) at time t; advances the controller's state by dt.
+        The order is that of :func:`umsnn_mj.control.equations.law_step`."""
+        c, st, g = self.cfg, self.state, self.g
+        ref = np.concatenate((q_d, qdot_d, qddot_d)).astype(float)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         q_tilde, qdot_tilde, rho, rho_dot, delta = self.filtered_errors(q, qd, q_d, qdot_d, qddot_d)
         delta_c, delta_n = float(delta[0]), float(delta[1])
         Y = self.Y_c(q, qd, rho, rho_dot)
         xi = self.xi(delta_c)
-        tau_c = float(Y @ st.alpha_hat) - c.K1 * delta_c - xi  # (40b)
+        tau_c = float(eq.tau_c(g, Y, st.alpha_hat, delta_c, xi))  # (40b)
         tau_n = self.tau_n(delta_c, delta_n)  # (40b)
+        chi_hat = self.chi_hat(q_tilde, qdot_tilde, ref) if c.use_nn else 0.0  # (11)
+        # state derivatives at the current state, then one step
+        eta_new = self.eta_next(delta_n, chi_hat, t)  # (40d) / (25d)
+        d_kappa = float(eq.kappa_dot(g, delta_n, float(t)))  # (25f), Theorem 1
+        eq.alpha_step(g, st.alpha_hat, st.alpha_anchor, Y, delta_c, self._da)  # (25c) / (34)
         if c.use_nn:
-            z = rbf.rbf_input(q_tilde, qdot_tilde, q_d, qdot_d, qddot_d)  # (22)
-            phi = rbf.basis(rbf.scaled(z, self.z_offset, self.z_scale), self.centres, c.rbf_width)
-            chi_hat = float(st.W_hat @ phi)  # (11)
-        else:
-            phi = None
-            chi_hat = 0.0
-        # state derivatives at the current state, then one Euler step
-        d_alpha = self.alpha_hat_dot(Y, delta_c)
-        eta_new = self.eta_next(delta_n, chi_hat, t)
-        d_kappa = self.kappa_dot(delta_n, t) if c.theorem == 1 else 0.0
-        d_W = self.W_hat_dot(phi, delta_n) if c.use_nn else None
-        st.alpha_hat = st.alpha_hat + self.dt * d_alpha
+            eq.w_step(g, st.W_hat, self._phi, delta_n, self._dw)  # (28) / (40e), with the projection
         st.eta = eta_new
         st.kappa = st.kappa + self.dt * d_kappa
-        if d_W is not None:
-            st.W_hat = self.W_hat_next(d_W)
         return ControlOutput(tau=tau_c + tau_n, tau_c=tau_c, tau_n=tau_n, xi=xi, q_tilde=q_tilde,
                              qdot_tilde=qdot_tilde, delta=delta, rho=rho, rho_dot=rho_dot,
                              chi_hat=chi_hat)

@@ -43,7 +43,6 @@ def pd_torque(q_tilde, qdot_tilde, gains: BaselineConfig) -> float:
 def computed_torque(q, qd, q_tilde, qdot_tilde, qddot_d, gains: BaselineConfig, nominal) -> float:
     """Collocated partial feedback linearisation on the nominal model ``nominal``
     (:class:`umsnn_mj.plants.NominalModel`): the passive row eliminated, qddot_c = v."""
-    D = nominal.mass_matrix(q)
-    h = nominal.bias(q, qd)
+    D, h = nominal.terms(q, qd)
     v = qddot_d[0] - gains.kd * qdot_tilde[0] - gains.kp * q_tilde[0]
     return float((D[0, 0] - D[0, 1] * D[1, 0] / D[1, 1]) * v + h[0] - D[0, 1] * h[1] / D[1, 1])

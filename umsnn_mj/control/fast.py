@@ -1,8 +1,10 @@
 """A numba-compiled step of the paper's law and of the runner's bookkeeping: the fast path.
 
-The same equations as :mod:`umsnn_mj.control.adaptive` (the readable reference,
-which stays the definition), written on flat arrays so numba can compile them;
-``tests/test_fast.py`` checks that both give the same trajectory. One call per
+The paper's law is :mod:`umsnn_mj.control.equations` (each equation once, compiled), which the
+readable :mod:`umsnn_mj.control.adaptive` calls as well; the plants' Y_c, chi, D and h are the
+plant modules' compiled functions; the perturbation channels are :func:`measure` and
+:func:`actuate` here, which the readable loop calls too. ``tests/test_fast.py`` checks that
+both paths give the same trajectory, bit for bit. One call per
 control step computes the torque, advances the controller's state, writes the
 actuator and the disturbance into MjData's arrays and records the step.
 
@@ -20,15 +22,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from umsnn_mj.control.adaptive import BALL_RTOL, ControllerConfig
-
-(G_THEOREM, G_LC, G_LN, G_K1, G_K2, G_K3, G_GAMMA_P, G_GAMMA, G_BETA_M, G_RHO, G_ETA_R,
- G_UPSILON, G_BETA, G_N, G_TANH, G_EPS, G_MU0, G_MU_DECAY, G_WN, G_PROJ, G_WIDTH, G_YSIGN,
- G_GMODEL, G_USE_ALPHA, G_USE_NN, G_USE_TAU_N, G_USE_ETA, G_USE_XI, G_USE_ZETA, G_DT, G_PLANT,
- G_TAU_MAX, G_DIST, G_STATE_MAX, G_TAU_N_MAX, G_ETA_EXACT, G_ETA_LEAK, G_ETA_EMOD, G_ETA_MAX,
- G_ETA_DZ, G_WRAP_QN) = range(41)
-N_GAINS = 41
-PROJ = {"off": 0, "proof": 1, "printed": 2}
+from umsnn_mj.control import equations as eq
+from umsnn_mj.control.equations import (  # noqa: F401  (the gains' layout, re-exported)
+    G_DIST, G_DT, G_LC, G_LN, G_PLANT, G_STATE_MAX, G_TAU_MAX, N_GAINS, pack_gains, work_size)
+from umsnn_mj.plants import manipulator as _arm
+from umsnn_mj.plants import vibro_cart as _cart
 
 # status codes returned by control_step
 OK, NONFINITE_TAU, TAU_BOUND, NONFINITE_STATE, STATE_BOUND = 0, 1, 2, 3, 4
@@ -56,33 +54,11 @@ def pack_loop(g: np.ndarray, *, dt: float, plant_code: int, tau_max: float, dist
     return g
 
 
-def pack_gains(c: ControllerConfig) -> np.ndarray:
-    """The law's entries of the gains (see :func:`pack_loop` for the loop's)."""
-    g = np.zeros(N_GAINS)
-    g[G_THEOREM] = c.theorem
-    g[G_LC], g[G_LN] = c.Lambda
-    g[G_K1], g[G_K2], g[G_K3] = c.K1, c.K2, c.K3
-    g[G_GAMMA_P], g[G_GAMMA] = c.Gamma_p, c.Gamma
-    g[G_BETA_M], g[G_RHO], g[G_ETA_R] = c.beta_m, c.rho, c.eta_r
-    g[G_UPSILON], g[G_BETA], g[G_N] = c.Upsilon, c.beta, c.n
-    g[G_TANH], g[G_EPS] = (1.0 if c.sign == "tanh" else 0.0), c.sign_eps
-    g[G_MU0], g[G_MU_DECAY], g[G_WN] = c.mu0, c.mu_decay, c.W_N
-    g[G_PROJ], g[G_WIDTH], g[G_YSIGN], g[G_GMODEL] = PROJ[c.projection], c.rbf_width, c.regressor_sign, c.g_model
-    g[G_USE_ALPHA], g[G_USE_NN], g[G_USE_TAU_N] = c.use_alpha_adapt, c.use_nn, c.use_tau_n
-    g[G_USE_ETA], g[G_USE_XI], g[G_USE_ZETA] = c.use_eta, c.use_xi, c.use_zeta
-    g[G_TAU_N_MAX], g[G_ETA_EXACT] = c.tau_n_max, (1.0 if c.eta_step == "exact" else 0.0)
-    g[G_ETA_LEAK], g[G_ETA_EMOD], g[G_ETA_MAX], g[G_ETA_DZ] = c.eta_leak, c.eta_emod, c.eta_max, c.eta_deadzone
-    g[G_WRAP_QN] = c.wrap_qn
-    return g
-
-
 def pack_plant(plant_code: int, p) -> np.ndarray:
-    """Parameters of a plant (``plant_code`` 0: the arm, 1: the cart) as the kernels read them:
-    the true ones for chi (diagnosis) and tau_d, the nominal ones for computed torque."""
-    if plant_code == 0:
-        return np.array([p.m1, p.m2, p.l1, p.lc1, p.lc2, p.I1, p.I2, p.fv1, p.fv2, p.c1, p.c2,
-                         p.g_eff, p.a1, p.a2, p.dist_freq])
-    return np.array([p.M, p.m, p.l, p.g, p.mu, p.k, p.c, p.fv_cart, p.a1, p.a2, p.dist_freq])
+    """Parameters of a plant (``plant_code`` 0: the arm, 1: the cart) as the kernels read them
+    (the plant module's ``pack_params``): the true ones for chi (diagnosis) and tau_d, the
+    nominal ones for computed torque."""
+    return (_arm if plant_code == 0 else _cart).pack_params(p)
 
 
 def pack_state(ctrl) -> np.ndarray:
@@ -91,44 +67,11 @@ def pack_state(ctrl) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _sgn(x, g):
-    if g[G_TANH] > 0.5:
-        return np.tanh(x / g[G_EPS])
-    return np.sign(x)
-
-
-@numba.njit(cache=True, nogil=True)
-def _regressor(plant, q, qd, rho, rhod, gm, Y):
-    """Y_c of plants.manipulator.regressor_c / plants.vibro_cart.regressor_c."""
-    if plant == 0:
-        s2 = np.sin(q[1])
-        c2 = np.cos(q[1])
-        Y[0] = rhod[0]
-        Y[1] = 2.0 * c2 * rhod[0] + c2 * rhod[1] - s2 * qd[1] * rho[0] - s2 * (qd[0] + qd[1]) * rho[1]
-        Y[2] = rhod[1]
-        Y[3] = gm * np.cos(q[0])
-        Y[4] = gm * np.cos(q[0] + q[1])
-    else:
-        Y[0] = rhod[0]
-        Y[1] = -np.cos(q[0]) * rhod[1] - gm * np.sin(q[0])
-        Y[2] = q[0]
-        Y[3] = qd[0]
-
-
-@numba.njit(cache=True, nogil=True)
 def _chi(plant, q, qd, rho, rhod, p):
-    """chi of plants.*.chi (the passive row, true model; diagnosis only)."""
+    """chi of the plant module (the passive row, true model; diagnosis only)."""
     if plant == 0:
-        m2, l1, lc2, I2, fv2, c2, g = p[1], p[2], p[4], p[6], p[8], p[10], p[11]
-        a2 = m2 * lc2 * l1
-        a3 = I2 + m2 * lc2 * lc2
-        d21 = a2 * np.cos(q[1]) + a3
-        h = a2 * np.sin(q[1])
-        return (d21 * rhod[0] + a3 * rhod[1] + h * qd[0] * rho[0]
-                + m2 * lc2 * g * np.cos(q[0] + q[1]) + fv2 * qd[1] + c2 * np.sign(qd[1]))
-    M, m, l, g, mu, fv = p[0], p[1], p[2], p[3], p[4], p[7]
-    return (-m * l * np.cos(q[0]) * rhod[0] + (M + m) * rhod[1] + m * l * np.sin(q[0]) * qd[0] * rho[0]
-            + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1]))
+        return _arm.chi_packed(q, qd, rho, rhod, p)
+    return _cart.chi_packed(q, qd, rho, rhod, p)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -189,149 +132,26 @@ def _verdict(tau, g):
     return OK
 
 
-def work_size(n_alpha: int, n_nodes: int) -> int:
-    """Length of the scratch array control_step works in (no allocation per step)."""
-    return max(32 + n_alpha + n_nodes, 28)
-
-
 @numba.njit(cache=True, nogil=True)
 def control_step(t, y, ytrue, ref, g, centres, zmap, st, p, r, w):
-    """One control step of Theorem 1/2 (see adaptive.AdaptiveNNController.step).
-
-    ``y`` = [q, qdot] as measured (what the law sees), ``ytrue`` the plant's (recorded in
-    /state); ``ref`` this step's reference row (q_d, qdot_d, qddot_d), ``centres`` the RBF
-    centres in the scaled input, ``zmap`` rows (offset, scale) of that scaling, ``r`` its record
-    row, ``w`` scratch (:func:`work_size`). Records the step into ``r`` (all but
-    tau_applied, which the actuation writes) and returns OK or a torque code."""
+    """One control step of Theorem 1/2 (:func:`umsnn_mj.control.equations.law_step`, which the
+    readable controller calls too), recorded into the row ``r`` (all but tau_applied, which the
+    actuation writes); ``ytrue`` the plant's state (recorded in /state), ``y`` what the law
+    sees. Returns OK or a torque code."""
     plant = int(g[G_PLANT])
     na = 5 if plant == 0 else 4
     nk = centres.shape[0]
-    q, qd, qt, qdt = w[0:2], w[2:4], w[4:6], w[6:8]
-    rho, rhod, delta = w[8:10], w[10:12], w[12:14]
-    Y = w[22:22 + na]
-    phi = w[22 + na:22 + na + nk]
-    for i in range(2):
-        q[i] = y[i]
-        qd[i] = y[2 + i]
-    for i in range(2):  # eqs 17, 19, 20
-        lam = g[G_LC] if i == 0 else g[G_LN]
-        qt[i] = q[i] - ref[i]
-        if i == 1 and g[G_WRAP_QN] > 0.5:  # adaptive.wrap_angle
-            qt[i] = qt[i] - 2.0 * np.pi * np.floor((qt[i] + np.pi) / (2.0 * np.pi))
-        qdt[i] = qd[i] - ref[2 + i]
-        rho[i] = ref[2 + i] - lam * qt[i]
-        rhod[i] = ref[4 + i] - lam * qdt[i]
-        delta[i] = qd[i] - rho[i]
-    dc, dn = delta[0], delta[1]
-    _regressor(plant, q, qd, rho, rhod, g[G_GMODEL], Y)
+    o = w[32 + na + nk:49 + na + nk]
+    eq.law_step(t, y, ref, g, centres, zmap, st, w, o)
+    tau = o[0]
+    qt, qdt, delta, rho, rhod = o[5:7], o[7:9], o[9:11], o[11:13], o[13:15]
+    _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, o[1], o[2], o[3])
     for i in range(na):
-        Y[i] *= g[G_YSIGN]
-    eta, kappa = st[0], st[1]
-    ah = st[2:2 + na]
-    anchor = st[2 + na:2 + 2 * na]
-    W = st[2 + 2 * na:2 + 2 * na + nk]
-    xi = 0.0  # 40c
-    if g[G_USE_XI] > 0.5:
-        xi = g[G_BETA_M] * np.tanh(g[G_N] * g[G_ETA_R] * g[G_BETA_M] * dc / g[G_RHO])
-    tau_c = 0.0  # 40b
-    for i in range(na):
-        tau_c += Y[i] * ah[i]
-    tau_c += -g[G_K1] * dc - xi
-    tau_n = 0.0
-    if g[G_USE_TAU_N] > 0.5:
-        s = _sgn(dc, g)
-        if g[G_TAU_N_MAX] > 0.0:  # saturated magnitude (adaptive.tau_n)
-            tau_n = -s * min(abs(dn) * (abs(eta) + g[G_K2]), g[G_TAU_N_MAX])
-        else:
-            tau_n = -s * abs(dn) * abs(eta) - g[G_K2] * s * abs(dn)
-    tau = tau_c + tau_n
-    chi_hat = 0.0
-    use_nn = g[G_USE_NN] > 0.5
-    if use_nn:  # eqs 10, 11, 22 on the scaled input s = (z - offset) / scale
-        zs = w[22 + na + nk:32 + na + nk]
-        for i in range(2):
-            zs[i] = qt[i]
-            zs[2 + i] = qdt[i]
-            zs[4 + i] = ref[i]
-            zs[6 + i] = ref[2 + i]
-            zs[8 + i] = ref[4 + i]
-        for i in range(10):
-            zs[i] = (zs[i] - zmap[0, i]) / zmap[1, i]
-        for j in range(nk):
-            d2 = 0.0
-            for i in range(10):
-                d2 += (centres[j, i] - zs[i]) ** 2
-            phi[j] = np.exp(-d2 / (2.0 * g[G_WIDTH] * g[G_WIDTH]))
-            chi_hat += W[j] * phi[j]
-    theorem = int(g[G_THEOREM])
-    mu = g[G_MU0] * np.exp(-g[G_MU_DECAY] * t)
-    # derivatives at the current state
-    eta_new = eta  # 40d / 25d, and the eta switches (adaptive.eta_next)
-    frozen = g[G_USE_ETA] < 0.5 or (g[G_ETA_DZ] > 0.0 and abs(dn) <= g[G_ETA_DZ])
-    if not frozen:
-        bracket = -g[G_K3] * dn * dn - abs(dn) * chi_hat
-        if theorem == 1 and g[G_USE_ZETA] > 0.5:
-            bracket += dn * (-dn * kappa / (abs(dn) + mu))
-        leaky = g[G_ETA_LEAK] > 0.0 or g[G_ETA_EMOD] > 0.0
-        leak = -g[G_ETA_LEAK] * eta - g[G_ETA_EMOD] * abs(dn) * eta
-        pw = 1.0 / (2.0 * g[G_N] + 1.0)
-        if g[G_ETA_EXACT] > 0.5:
-            m = abs(eta) ** (1.0 - pw) + (1.0 - pw) * bracket * g[G_DT]
-            eta_new = np.sign(eta) * max(m, 0.0) ** (1.0 / (1.0 - pw))
-            if leaky:
-                eta_new += g[G_DT] * leak
-        else:
-            d_eta = np.sign(eta) * abs(eta) ** pw * bracket
-            if leaky:
-                d_eta += leak
-            eta_new = eta + g[G_DT] * d_eta
-    if g[G_ETA_MAX] > 0.0:
-        eta_new = min(max(eta_new, -g[G_ETA_MAX]), g[G_ETA_MAX])
-    d_kappa = dn * dn / (abs(dn) + mu) if theorem == 1 else 0.0  # 25f
-    dt = g[G_DT]
-    if g[G_USE_ALPHA] > 0.5:  # 25c / 34
-        for i in range(na):
-            d = -g[G_GAMMA] * Y[i] * dc
-            if theorem == 2:
-                d -= g[G_GAMMA_P] * (ah[i] - anchor[i])
-            ah[i] += dt * d
-    if use_nn:  # 28 / 40e
-        proj = int(g[G_PROJ])
-        ww = 0.0
-        wphi = 0.0
-        for j in range(nk):
-            ww += W[j] * W[j]
-            wphi += W[j] * phi[j]
-        apply = False
-        if proj != 0 and ww >= g[G_WN] * (1.0 - BALL_RTOL):
-            outwards = dn * wphi > 0.0
-            apply = outwards if proj == 1 else not outwards
-        nrm2 = 0.0
-        for j in range(nk):
-            d = g[G_UPSILON] * phi[j] * dn
-            if theorem == 2:
-                d -= g[G_BETA] * g[G_UPSILON] * abs(dn) * W[j]
-            if apply:
-                d -= dn * wphi * g[G_UPSILON] * W[j] / g[G_WN]
-            W[j] += dt * d
-            nrm2 += W[j] * W[j]
-        if proj == 1 and nrm2 > g[G_WN]:
-            sc = np.sqrt(g[G_WN] / nrm2)
-            for j in range(nk):
-                W[j] *= sc
-    st[0] = eta_new
-    st[1] = kappa + dt * d_kappa
-    # record (layout of runner.layout)
-    _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, tau_c, tau_n, xi)
-    ww = 0.0
-    for j in range(nk):
-        ww += W[j] * W[j]
-    for i in range(na):
-        r[C_ALPHA + i] = ah[i]
-    r[C_ALPHA + na] = np.sqrt(ww)
+        r[C_ALPHA + i] = st[2 + i]
+    r[C_ALPHA + na] = eq.w_norm(st[2 + 2 * na:2 + 2 * na + nk])
     r[C_ALPHA + 1 + na] = st[0]
     r[C_ALPHA + 2 + na] = st[1]
-    _record_tail(r, na, _chi(plant, q, qd, rho, rhod, p), chi_hat, g, p, t)
+    _record_tail(r, na, _chi(plant, y[0:2], y[2:4], rho, rhod, p), o[4], g, p, t)
     return _verdict(tau, g)
 
 
@@ -342,34 +162,11 @@ BG_LAW, BG_KP, BG_KD = range(3)
 
 @numba.njit(cache=True, nogil=True)
 def _bias_terms(plant, q, qd, pn, out):
-    """D (4: d00, d01, d10, d11) and h = C qdot + G + K q + F(qdot) (2) of the nominal model,
-    for the computed-torque baseline (plants.*.mass_matrix, bias, stiffness, friction)."""
+    """D (4) and h (2) of the nominal model (the plant module's ``terms``)."""
     if plant == 0:
-        m1, m2, l1, lc1, lc2, I1, I2, fv1, fv2, c1, c2, g = (pn[0], pn[1], pn[2], pn[3], pn[4],
-                                                             pn[5], pn[6], pn[7], pn[8], pn[9],
-                                                             pn[10], pn[11])
-        a0 = m2 * (l1 * l1 + lc2 * lc2) + m1 * lc1 * lc1 + I1 + I2
-        a1 = m2 * lc2 * l1
-        a2 = I2 + m2 * lc2 * lc2
-        c = np.cos(q[1])
-        out[0] = a0 + 2.0 * a1 * c
-        out[1] = a1 * c + a2
-        out[2] = out[1]
-        out[3] = a2
-        hh = m2 * lc2 * l1 * np.sin(q[1])
-        g12 = m2 * lc2 * g * np.cos(q[0] + q[1])
-        out[4] = (-hh * qd[1]) * qd[0] + (-hh * (qd[0] + qd[1])) * qd[1] \
-            + (m2 * l1 + m1 * lc1) * g * np.cos(q[0]) + g12 + fv1 * qd[0] + c1 * np.sign(qd[0])
-        out[5] = (hh * qd[0]) * qd[0] + g12 + fv2 * qd[1] + c2 * np.sign(qd[1])
+        _arm.terms(q, qd, pn, out)
     else:
-        M, m, l, g, mu, k, c, fv = pn[0], pn[1], pn[2], pn[3], pn[4], pn[5], pn[6], pn[7]
-        off = -m * l * np.cos(q[0])
-        out[0] = m * l * l
-        out[1] = off
-        out[2] = off
-        out[3] = M + m
-        out[4] = -m * g * l * np.sin(q[0]) + k * q[0] + c * qd[0]
-        out[5] = (m * l * np.sin(q[0]) * qd[0]) * qd[0] + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1])
+        _cart.terms(q, qd, pn, out)
 
 
 @numba.njit(cache=True, nogil=True)

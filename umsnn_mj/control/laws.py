@@ -14,6 +14,7 @@ import numpy as np
 
 from umsnn_mj.control.adaptive import AdaptiveNNController, ControllerConfig
 from umsnn_mj.control.base import Controller
+from umsnn_mj.control.equations import w_norm
 from umsnn_mj.control.baselines import BaselineConfig, computed_torque, pd_torque
 
 _ERRORS = ("/errors/q_tilde", "/errors/qdot_tilde", "/errors/delta")
@@ -47,7 +48,7 @@ class AdaptiveNN(Controller):
                 "/errors/delta": out.delta, "/control/tau_c": out.tau_c,
                 "/control/tau_n": out.tau_n, "/control/xi": out.xi,
                 "/adaptation/alpha_hat": st.alpha_hat,
-                "/adaptation/w_hat_norm": np.sqrt(st.W_hat @ st.W_hat),
+                "/adaptation/w_hat_norm": w_norm(st.W_hat),
                 "/adaptation/eta": st.eta, "/adaptation/kappa": st.kappa,
                 "/nn/chi_hat": out.chi_hat, "rho": out.rho, "rho_dot": out.rho_dot}
 

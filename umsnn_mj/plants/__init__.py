@@ -86,7 +86,11 @@ class NominalModel:
 
     * ``mass_matrix(q)`` D(q) (2, 2);
     * ``bias(q, qdot)`` h = C(q, qdot) qdot + G(q) + K q + F(qdot) (2,), friction included;
+    * ``terms(q, qdot)`` both at once, (D, h);
     * ``regressor_c(q, qdot, rho, rho_dot, g)`` the collocated regressor Y_c (eq 22).
+
+    D and h are the plant module's compiled ``terms`` (the same numbers the built-in
+    computed-torque law's compiled step uses), checked against its matrices in the tests.
 
     ``name``, ``labels``, ``units``: the plant's name and its joints' names and units."""
 
@@ -96,16 +100,19 @@ class NominalModel:
         self.params = params
         self.alpha = np.asarray(params.alpha(), dtype=float)
         self._m = plant.module
+        self._pk = plant.module.pack_params(params)
+        self._zero = np.zeros(2)
+
+    def terms(self, q, qdot) -> tuple[np.ndarray, np.ndarray]:
+        out = np.empty(6)
+        self._m.terms(np.asarray(q, dtype=float), np.asarray(qdot, dtype=float), self._pk, out)
+        return out[0:4].reshape(2, 2), out[4:6]
 
     def mass_matrix(self, q) -> np.ndarray:
-        return self._m.mass_matrix(q, self.params)
+        return self.terms(q, self._zero)[0]
 
     def bias(self, q, qdot) -> np.ndarray:
-        m, p = self._m, self.params
-        h = m.bias(q, qdot, p)
-        if hasattr(m, "stiffness"):
-            h = h + m.stiffness(q, p)
-        return h + m.friction(qdot, p)
+        return self.terms(q, qdot)[1]
 
     def regressor_c(self, q, qdot, rho, rho_dot, g: float = 0.0) -> np.ndarray:
         return self._m.regressor_c(q, qdot, rho, rho_dot, g)

@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 
 from umsnn_mj.errors import ConfigError
@@ -160,34 +161,78 @@ def forward_dynamics(
     return np.linalg.solve(mass_matrix(q, p), rhs)
 
 
-def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
-    """Collocated regressor Y_c (Sec. 4.1, corrected), shape (5,).
+@numba.njit(cache=True, nogil=True)
+def regressor_c_into(q, qd, rho, rho_dot, g, Y):
+    """Collocated regressor Y_c (Sec. 4.1, corrected) into Y (5,).
 
     Y_c(q, qd, rho, rho_dot) @ alpha = [D rho_dot + C rho + G]_1, the first row
     of eq (22) with the dots the typesetting lost. ``g`` is the in-plane gravity
-    the controller assumes (0 for the horizontal plane).
+    the controller assumes (0 for the horizontal plane). The one definition: the
+    readable and the compiled law both call it.
     """
-    s2, c2 = np.sin(q[1]), np.cos(q[1])
-    return np.array(
-        [
-            rho_dot[0],
-            2.0 * c2 * rho_dot[0] + c2 * rho_dot[1] - s2 * qd[1] * rho[0] - s2 * (qd[0] + qd[1]) * rho[1],
-            rho_dot[1],
-            g * np.cos(q[0]),
-            g * np.cos(q[0] + q[1]),
-        ]
-    )
+    s2 = np.sin(q[1])
+    c2 = np.cos(q[1])
+    Y[0] = rho_dot[0]
+    Y[1] = 2.0 * c2 * rho_dot[0] + c2 * rho_dot[1] - s2 * qd[1] * rho[0] - s2 * (qd[0] + qd[1]) * rho[1]
+    Y[2] = rho_dot[1]
+    Y[3] = g * np.cos(q[0])
+    Y[4] = g * np.cos(q[0] + q[1])
+
+
+def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
+    """Y_c of :func:`regressor_c_into`, shape (5,)."""
+    Y = np.empty(5)
+    regressor_c_into(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                     np.asarray(rho, dtype=float), np.asarray(rho_dot, dtype=float), float(g), Y)
+    return Y
+
+
+def pack_params(p: ManipulatorParams) -> np.ndarray:
+    """The parameters as the compiled functions read them (:func:`chi_packed`, :func:`terms`)."""
+    return np.array([p.m1, p.m2, p.l1, p.lc1, p.lc2, p.I1, p.I2, p.fv1, p.fv2, p.c1, p.c2,
+                     p.g_eff, p.a1, p.a2, p.dist_freq])
+
+
+@numba.njit(cache=True, nogil=True)
+def chi_packed(q, qd, rho, rho_dot, pk):
+    """chi(z) of eq (22), the passive row of D rho_dot + C rho + G + F, on packed parameters
+    (tests/test_plants.py checks it against mass_matrix, coriolis_matrix, gravity, friction)."""
+    m2, l1, lc2, I2, fv2, c2, g = pk[1], pk[2], pk[4], pk[6], pk[8], pk[10], pk[11]
+    a2 = m2 * lc2 * l1
+    a3 = I2 + m2 * lc2 * lc2
+    d21 = a2 * np.cos(q[1]) + a3
+    h = a2 * np.sin(q[1])
+    return (d21 * rho_dot[0] + a3 * rho_dot[1] + h * qd[0] * rho[0]
+            + m2 * lc2 * g * np.cos(q[0] + q[1]) + fv2 * qd[1] + c2 * np.sign(qd[1]))
 
 
 def chi(q, qd, rho, rho_dot, p: ManipulatorParams) -> np.ndarray:
-    """chi(z) of eq (22): the passive row of D rho_dot + C rho + G + F, shape (1,).
+    """chi(z) of eq (22), shape (1,): computed from the true model, for diagnosis only (the
+    /nn log topic)."""
+    f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+    return np.array([chi_packed(f(q), f(qd), f(rho), f(rho_dot), pack_params(p))])
 
-    Computed from the true model; used only for diagnosis (the /nn log topic).
-    """
-    D = mass_matrix(q, p)
-    C = coriolis_matrix(q, qd, p)
-    row = D[1] @ rho_dot + C[1] @ rho + gravity(q, p)[1] + friction(qd, p)[1]
-    return np.array([row])
+
+@numba.njit(cache=True, nogil=True)
+def terms(q, qd, pk, out):
+    """D (out[0:4]: d11, d12, d21, d22) and h = C qdot + G + F(qdot) (out[4:6]) on packed
+    parameters, for laws that use the nominal model (tests/test_plants.py checks them against
+    mass_matrix, bias and friction)."""
+    m1, m2, l1, lc1, lc2, I1, I2, fv1, fv2, c1, c2, g = (pk[0], pk[1], pk[2], pk[3], pk[4], pk[5],
+                                                         pk[6], pk[7], pk[8], pk[9], pk[10], pk[11])
+    a0 = m2 * (l1 * l1 + lc2 * lc2) + m1 * lc1 * lc1 + I1 + I2
+    a1 = m2 * lc2 * l1
+    a2 = I2 + m2 * lc2 * lc2
+    c = np.cos(q[1])
+    out[0] = a0 + 2.0 * a1 * c
+    out[1] = a1 * c + a2
+    out[2] = out[1]
+    out[3] = a2
+    hh = m2 * lc2 * l1 * np.sin(q[1])
+    g12 = m2 * lc2 * g * np.cos(q[0] + q[1])
+    out[4] = (-hh * qd[1]) * qd[0] + (-hh * (qd[0] + qd[1])) * qd[1] \
+        + (m2 * l1 + m1 * lc1) * g * np.cos(q[0]) + g12 + fv1 * qd[0] + c1 * np.sign(qd[0])
+    out[5] = (hh * qd[0]) * qd[0] + g12 + fv2 * qd[1] + c2 * np.sign(qd[1])
 
 
 def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: ManipulatorParams,

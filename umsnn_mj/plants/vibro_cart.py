@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 
 from umsnn_mj.errors import ConfigError
@@ -161,20 +162,59 @@ def drive_force(theta, theta_dot, theta_ddot, p: VibroCartParams) -> float:
     return p.m * p.l * (np.cos(theta) * theta_ddot - np.sin(theta) * theta_dot**2)
 
 
-def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
-    """Collocated regressor Y_c for alpha_c = [m l^2, m l, k, c], shape (4,).
+@numba.njit(cache=True, nogil=True)
+def regressor_c_into(q, qd, rho, rho_dot, g, Y):
+    """Collocated regressor Y_c for alpha_c = [m l^2, m l, k, c] into Y (4,).
 
-    Y_c @ alpha_c = [D rho_dot + C rho + G]_1 + k theta + c theta_dot.
+    Y_c @ alpha_c = [D rho_dot + C rho + G]_1 + k theta + c theta_dot. The one definition: the
+    readable and the compiled law both call it.
     """
-    th = q[0]
-    return np.array([rho_dot[0], -np.cos(th) * rho_dot[1] - g * np.sin(th), th, qd[0]])
+    Y[0] = rho_dot[0]
+    Y[1] = -np.cos(q[0]) * rho_dot[1] - g * np.sin(q[0])
+    Y[2] = q[0]
+    Y[3] = qd[0]
+
+
+def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
+    """Y_c of :func:`regressor_c_into`, shape (4,)."""
+    Y = np.empty(4)
+    regressor_c_into(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                     np.asarray(rho, dtype=float), np.asarray(rho_dot, dtype=float), float(g), Y)
+    return Y
+
+
+def pack_params(p: VibroCartParams) -> np.ndarray:
+    """The parameters as the compiled functions read them (:func:`chi_packed`, :func:`terms`)."""
+    return np.array([p.M, p.m, p.l, p.g, p.mu, p.k, p.c, p.fv_cart, p.a1, p.a2, p.dist_freq])
+
+
+@numba.njit(cache=True, nogil=True)
+def chi_packed(q, qd, rho, rho_dot, pk):
+    """chi(z) of eq (22), the cart row of D rho_dot + C rho + F, on packed parameters (the
+    static-normal-force Coulomb term; tests/test_plants.py checks it against the matrices)."""
+    M, m, l, g, mu, fv = pk[0], pk[1], pk[2], pk[3], pk[4], pk[7]
+    return (-m * l * np.cos(q[0]) * rho_dot[0] + (M + m) * rho_dot[1] + m * l * np.sin(q[0]) * qd[0] * rho[0]
+            + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1]))
 
 
 def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
-    """chi(z) of eq (22): the cart row of D rho_dot + C rho + G + F (true model), shape (1,)."""
-    D = mass_matrix(q, p)
-    C = coriolis_matrix(q, qd, p)
-    return np.array([D[1] @ rho_dot + C[1] @ rho + friction(qd, p)[1]])
+    """chi(z) of eq (22) (true model), shape (1,); for diagnosis only (the /nn log topic)."""
+    f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+    return np.array([chi_packed(f(q), f(qd), f(rho), f(rho_dot), pack_params(p))])
+
+
+@numba.njit(cache=True, nogil=True)
+def terms(q, qd, pk, out):
+    """D (out[0:4]) and h = C qdot + G + K q + F(qdot) (out[4:6]) on packed parameters, for
+    laws that use the nominal model (checked against the matrices in tests/test_plants.py)."""
+    M, m, l, g, mu, k, c, fv = pk[0], pk[1], pk[2], pk[3], pk[4], pk[5], pk[6], pk[7]
+    off = -m * l * np.cos(q[0])
+    out[0] = m * l * l
+    out[1] = off
+    out[2] = off
+    out[3] = M + m
+    out[4] = -m * g * l * np.sin(q[0]) + k * q[0] + c * qd[0]
+    out[5] = (m * l * np.sin(q[0]) * qd[0]) * qd[0] + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1])
 
 
 def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float | None = None,

@@ -393,7 +393,7 @@ class Simulation:
         if sim.disturbance:
             rows[:n, c_dist:c_dist + 2] = self.plant.module.disturbance(t_all, true).T
         rows[:n, cols[("/disturbance", "push")]] = pert[:n, P_PUSH:P_PUSH + 2]
-        chi_fn = self.plant.module.chi
+        chi_fn, ptrue = self.plant.module.chi_packed, self._ptrue
         step, diagnostics, ctrl = self.ctrl.step, self.ctrl.diagnostics, self.ctrl
         qpos, qvel, ctrl_arr, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
         qadr64, vadr64, act, n_sub, tau_max = self._qadr64, self._vadr64, self.act, sim.control_every, sim.tau_max
@@ -419,7 +419,7 @@ class Simulation:
                     if key in d:
                         r[sl] = d[key]
                 if chi_on:
-                    r[c_chi] = chi_fn(q, qd, d["rho"], d["rho_dot"], true)[0]
+                    r[c_chi] = chi_fn(q, qd, d["rho"], d["rho_dot"], ptrue)
             if not abs(tau) <= tau_max:  # also NaN
                 r[c_app] = np.nan  # nothing applied: the run stops here
                 return k + 1, _torque_reason(tau, sim, k * dt_c), k * dt_c
