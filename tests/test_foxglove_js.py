@@ -9,11 +9,11 @@ pinned packages into a temporary folder (a few seconds).
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from npm_pkgs import npm_folder
 
 from umsnn_mj.log import TOPICS
 from umsnn_mj.log.scene import SCENE_TOPICS
@@ -21,25 +21,11 @@ from umsnn_mj.log.scene import SCENE_TOPICS
 JS = Path(__file__).parent / "js" / "read_mcap.js"
 # the versions this was written against (npm install takes these, and only these)
 PACKAGES = ["@mcap/core@2.2.2", "@mcap/nodejs@1.0.2", "@foxglove/wasm-lz4@1.0.2", "protobufjs@8.8.1"]
-_OFFLINE = ("ENOTFOUND", "EAI_AGAIN", "ECONNREFUSED", "ECONNRESET", "ETIMEDOUT", "ENETUNREACH")
 
 
 @pytest.fixture(scope="module")
 def node_reader(tmp_path_factory):
-    if not (shutil.which("node") and shutil.which("npm")):
-        pytest.skip("node/npm not installed")
-    d = tmp_path_factory.mktemp("mcapjs")
-    (d / "package.json").write_text('{"name": "umsnn-mcap-check", "private": true}')
-    try:
-        r = subprocess.run(["npm", "install", "--no-audit", "--no-fund", *PACKAGES], cwd=d,
-                           capture_output=True, text=True, timeout=240)
-    except subprocess.TimeoutExpired:
-        pytest.skip("npm install timed out (no registry?)")
-    if r.returncode != 0 and any(code in r.stderr for code in _OFFLINE):
-        pytest.skip("npm's registry is not reachable")
-    assert r.returncode == 0, r.stderr  # anything else (a version gone, a broken package) is a failure
-    shutil.copy(JS, d / "read_mcap.js")
-    return d
+    return npm_folder(tmp_path_factory.mktemp("mcapjs"), PACKAGES, [JS])
 
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])

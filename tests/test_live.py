@@ -3,10 +3,11 @@
 The client speaks the Foxglove WebSocket protocol itself (websockets' sync client):
 JSON ``serverInfo`` and ``advertise`` from the server, a JSON ``subscribe`` with our
 subscription ids, then binary frames ``0x01 | subscription id u32 | log time u64 |
-payload`` (little-endian). foxglove-sdk 0.30's server accepts the subprotocols
-``foxglove.sdk.v1`` (each advertised channel carries its schema, base64) and
+payload`` (little-endian), under each subprotocol a viewer may offer:
+``foxglove.sdk.v1`` (each advertised channel carries its schema, base64),
 ``foxglove.sdk.v1.1`` (schemas listed once in the advertise's ``schemas``, channels
-name a ``schemaId``); it answers ``foxglove.websocket.v1`` with HTTP 400. Every wait
+name a ``schemaId``) and ``foxglove.websocket.v1`` (the sdk's server refuses it with
+HTTP 400; the live server's front introduces it as ``foxglove.sdk.v1``). Every wait
 is bounded: the test ends within a few seconds and fails if nothing arrives.
 """
 

@@ -31,6 +31,15 @@ the chunk; the rest are skipped (the MCAP log has everything). The server itself
 never blocks the publisher: each viewer has a bounded queue whose oldest messages
 are dropped when it falls behind.
 
+Subprotocols: foxglove-sdk's server accepts only ``foxglove.sdk.v1`` and
+``foxglove.sdk.v1.1``; Foxglove's own ``@foxglove/ws-protocol`` client and older
+Lichtblick releases offer only ``foxglove.websocket.v1`` (the same messages under its
+former name). So the sdk's server listens on a free loopback port of its own and
+:class:`_Front`, a byte-for-byte TCP relay, listens on the requested port: a handshake
+that offers ``foxglove.websocket.v1`` and no ``foxglove.sdk.*`` reaches the sdk as
+``foxglove.sdk.v1``, and the answer names ``foxglove.websocket.v1`` again; every other
+byte passes unchanged.
+
 The one-off ``SceneUpdate`` messages (geometry) are sent at the start and again
 after any viewer subscribes to a scene topic (on its next chunk), so a viewer that
 connects mid-run still gets the geometry.
@@ -40,6 +49,8 @@ from __future__ import annotations
 
 import ipaddress
 import math
+import re
+import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -54,7 +65,9 @@ from umsnn_mj.log.schema import TOPICS
 DEFAULT_PORT = 8765
 DEFAULT_RATE_HZ = 50.0
 DEFAULT_SCENE_RATE_HZ = 30.0
-SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.sdk.v1.1")  # what foxglove-sdk 0.30's server accepts
+SDK_SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.sdk.v1.1")  # what foxglove-sdk 0.30's server accepts
+LEGACY_SUBPROTOCOL = "foxglove.websocket.v1"  # @foxglove/ws-protocol's FoxgloveClient, Lichtblick
+SUBPROTOCOLS = (*SDK_SUBPROTOCOLS, LEGACY_SUBPROTOCOL)  # what a viewer of LiveServer may offer
 _EPS_TICK = 1e-6  # periods: a sample 1 us short of a period boundary counts as reaching it
 
 
@@ -188,14 +201,21 @@ class LiveServer:
         self.stats = LiveStats()
         from foxglove.websocket import Capability
 
-        try:
-            self._server = foxglove.start_server(
-                name=name, host=host, port=port, context=self._ctx,
+        self._host = host
+        try:  # the sdk's server on a free loopback port of its own, behind the front
+            server = foxglove.start_server(
+                name=name, host="127.0.0.1", port=0, context=self._ctx,
                 capabilities=[Capability.Time], supported_encodings=[proto.MESSAGE_ENCODING],
                 server_listener=_Listener(self._scene_due),
                 message_backlog_size=message_backlog_size)
-        except RuntimeError as exc:  # FoxgloveError: e.g. "Failed to bind port: Address already in use"
-            raise ConfigError(f"live server on {host}:{port}: {exc}; choose another --port") from None
+        except RuntimeError as exc:  # FoxgloveError
+            raise ConfigError(f"live server: {exc}") from None
+        try:
+            self._front = _Front(host, port, int(server.port))  # a busy port fails here
+        except ConfigError:
+            server.stop()
+            raise
+        self._server = server
         if scene is not None:
             self._initial = scene.initial()
             self._send_scene(0)
@@ -211,15 +231,23 @@ class LiveServer:
 
     @property
     def port(self) -> int:
-        return int(self._server.port)
+        return self._front.port
 
     @property
     def url(self) -> str:
-        return f"ws://127.0.0.1:{self.port}"
+        host = f"[{self._host}]" if ":" in self._host else self._host
+        return f"ws://{host}:{self.port}"
 
     def app_url(self) -> str | None:
         """The Foxglove web app's address that opens this server as a data source."""
-        return self._server.app_url()
+        from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+
+        raw = self._server.app_url()
+        if raw is None:
+            return None
+        parts = urlsplit(raw)
+        query = [(k, self.url if k == "ds.url" else v) for k, v in parse_qsl(parts.query)]
+        return urlunsplit(parts._replace(query=urlencode(query)))
 
     def topics(self) -> list[str]:
         return list(self._channels)
@@ -336,6 +364,7 @@ class LiveServer:
         """Stop the server (viewers are disconnected); idempotent."""
         server, self._server = getattr(self, "_server", None), None
         if server is not None:
+            self._front.close()
             server.stop()
             for ch in self._channels.values():
                 ch.close()
@@ -359,3 +388,146 @@ class _Listener:
 
     def on_unsubscribe(self, client, channel) -> None:
         return None
+
+
+_HEAD_MAX = 64 * 1024  # bytes: an HTTP upgrade request or answer longer than this is refused
+_PROTO_HEADER = re.compile(rb"^sec-websocket-protocol:(.*)$", re.IGNORECASE | re.MULTILINE)
+
+
+def _read_head(sock: socket.socket) -> tuple[bytes, bytes] | None:
+    """An HTTP head (through the blank line) and whatever followed it; None if the peer
+    closed first or the head exceeds :data:`_HEAD_MAX`."""
+    buf = b""
+    while b"\r\n\r\n" not in buf:
+        if len(buf) > _HEAD_MAX:
+            return None
+        part = sock.recv(4096)
+        if not part:
+            return None
+        buf += part
+    end = buf.index(b"\r\n\r\n") + 4
+    return buf[:end], buf[end:]
+
+
+def _offered(head: bytes) -> list[str]:
+    return [p.strip().decode("latin-1") for m in _PROTO_HEADER.finditer(head)
+            for p in m.group(1).strip().split(b",") if p.strip()]
+
+
+def _set_protocol(head: bytes, value: str) -> bytes:
+    """``head`` with its Sec-WebSocket-Protocol header(s) replaced by one naming ``value``."""
+    lines = [ln for ln in head[:-4].split(b"\r\n") if not _PROTO_HEADER.match(ln)]
+    lines.insert(1, b"Sec-WebSocket-Protocol: " + value.encode())
+    return b"\r\n".join(lines) + b"\r\n\r\n"
+
+
+class _Front:
+    """A TCP relay on ``host:port`` in front of the sdk's server on ``127.0.0.1:backend``.
+
+    A client offering ``foxglove.websocket.v1`` and no ``foxglove.sdk.*`` is introduced
+    to the sdk as ``foxglove.sdk.v1`` and told ``foxglove.websocket.v1`` back (the
+    Sec-WebSocket-Accept key does not depend on the subprotocol); every other byte, both
+    ways, is relayed unchanged. One accept thread, two relay threads per viewer.
+    """
+
+    def __init__(self, host: str, port: int, backend: int):
+        self.backend = backend
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self._sock = socket.socket(family, socket.SOCK_STREAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self._sock.bind((host, port))
+            self._sock.listen(16)
+        except OSError as exc:
+            self._sock.close()
+            raise ConfigError(f"live server on {host}:{port}: {exc.strerror or exc}; "
+                              "choose another --port") from None
+        self.port = int(self._sock.getsockname()[1])
+        self._open: set[socket.socket] = set()
+        self._lock = threading.Lock()
+        self._closed = False
+        threading.Thread(target=self._accept, name="umsnn-live-front", daemon=True).start()
+
+    def _track(self, *socks: socket.socket) -> bool:
+        with self._lock:
+            if self._closed:
+                return False
+            self._open.update(socks)
+            return True
+
+    def _drop(self, *socks: socket.socket) -> None:
+        for s in socks:
+            with self._lock:
+                self._open.discard(s)
+            try:
+                s.close()
+            except OSError:
+                pass
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                client, _ = self._sock.accept()
+            except OSError:  # closed
+                return
+            if not self._track(client):
+                self._drop(client)
+                return
+            threading.Thread(target=self._serve, args=(client,), daemon=True).start()
+
+    def _serve(self, client: socket.socket) -> None:
+        backend = None
+        try:
+            got = _read_head(client)
+            if got is None:
+                return
+            head, rest = got
+            offered = _offered(head)
+            legacy = LEGACY_SUBPROTOCOL in offered and not any(p in SDK_SUBPROTOCOLS for p in offered)
+            if legacy:
+                head = _set_protocol(head, SDK_SUBPROTOCOLS[0])
+            backend = socket.create_connection(("127.0.0.1", self.backend), timeout=5)
+            backend.settimeout(None)
+            if not self._track(backend):
+                return
+            backend.sendall(head + rest)
+            if legacy:
+                got = _read_head(backend)
+                if got is None:
+                    return
+                answer, rest = got
+                if _offered(answer) == [SDK_SUBPROTOCOLS[0]]:
+                    answer = _set_protocol(answer, LEGACY_SUBPROTOCOL)
+                client.sendall(answer + rest)
+            up = threading.Thread(target=self._pump, args=(client, backend), daemon=True)
+            up.start()
+            self._pump(backend, client)
+            up.join()
+        except OSError:
+            pass
+        finally:
+            self._drop(client, *([backend] if backend is not None else []))
+
+    @staticmethod
+    def _pump(src: socket.socket, dst: socket.socket) -> None:
+        try:
+            while data := src.recv(65536):
+                dst.sendall(data)
+        except OSError:
+            pass
+        for s, how in ((dst, socket.SHUT_WR), (src, socket.SHUT_RD)):
+            try:
+                s.shutdown(how)
+            except OSError:
+                pass
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            socks, self._open = list(self._open), set()
+        for s in (self._sock, *socks):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            s.close()
