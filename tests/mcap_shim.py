@@ -1,4 +1,4 @@
-"""A stand-in, on mcap's own Writer, for the log writer's channel API that is being written.
+"""A stand-in, on mcap's own Writer, for a log writer with a channel API.
 
 ``add_channel(topic, schema_name=, schema_encoding=, schema_data=, message_encoding=)``
 returns a channel id; ``write_messages(topic, log_time_ns, payloads)`` writes one

@@ -195,7 +195,7 @@ def test_cart_regressor_used_with_four_parameters():
     assert np.isfinite(out.tau) and c.state.alpha_hat.shape == (4,)
 
 
-# --- the robustness switches of issue 9 (off by default) ------------------------------------
+# --- the long-horizon switches (off by default) ------------------------------------------
 
 def test_tau_n_saturation():
     c = make(K2=5.0, eta0=0.5, sign="sgn", tau_n_max=0.8)

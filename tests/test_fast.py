@@ -36,7 +36,7 @@ CASES = [
     ("manipulator", "default", ["law=computed-torque", "params.gravity=printed", "params.fv2=0.1"]),
     ("vibro-cart", "default", ["law=computed-torque", "params.k=0.1", "params.c=0.01"]),
     ("vibro-cart", "default", ["law=pd", "baseline.kp=5"]),
-    # the switches of issue 9, each with a value that acts within 0.4 s (checked below)
+    # the long-horizon switches, each with a value that acts within 0.4 s (checked below)
     ("manipulator", "default", ["controller.tau_n_max=0.02"]),
     ("manipulator", "default", ["controller.eta_step=exact"]),
     ("manipulator", "default", ["controller.eta_leak=5"]),

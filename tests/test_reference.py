@@ -80,18 +80,18 @@ def test_blend_from_another_initial_angle():
     np.testing.assert_allclose(th[1:], ref[0][1:], atol=1e-15)  # after the blend: the cycle
 
 
-def test_v01_shape_is_the_old_stroke():
-    c = CartReferenceConfig(shape="v0.1")
+def test_stroke_shape_swings_half_a_radian_about_theta0():
+    c = CartReferenceConfig(shape="stroke")
     th, d, _ = theta_reference(np.array([0.0, 2.2, 2.7, 4.9]), TH0, c)
     np.testing.assert_allclose(th, [TH0, TH0 - 0.5, TH0 + 0.5, TH0 - 0.5], atol=1e-14)
     np.testing.assert_allclose(d, 0.0, atol=1e-14)
     x = cart_reference(grid(6.6), (TH0, 0.0), apply_overrides(
-        get_preset("vibro-cart"), ["reference.shape=v0.1", "reference.normal=static"]).reference, P)
-    # v0.1's x_d was 3.8814 cm (semi-implicit Euler); exact switching gives 3.88103 cm
+        get_preset("vibro-cart"), ["reference.shape=stroke", "reference.normal=static"]).reference, P)
+    # exact switching gives 3.88103 cm (semi-implicit Euler at this step: 3.8814 cm)
     assert x.q_d[-1, 1] == pytest.approx(0.0388103, abs=1e-7)
 
 
-@pytest.mark.parametrize("extra", [{}, {"x_d_disturbance": True}, {"shape": "v0.1"}])
+@pytest.mark.parametrize("extra", [{}, {"x_d_disturbance": True}, {"shape": "stroke"}])
 def test_stream_in_chunks_equals_one_call(extra):
     c = CartReferenceConfig(**extra)
     p = VibroCartParams(a2=0.2)
@@ -107,7 +107,7 @@ def test_stream_in_chunks_equals_one_call(extra):
 
 
 @pytest.mark.parametrize("bad,needle", [
-    ("reference.shape=square", "allowed cycle, v0.1"),
+    ("reference.shape=square", "allowed cycle, stroke"),
     ("reference.slow_fraction=1.2", "slow_fraction = 1.2: must be in (0, 1)"),
     ("reference.fast_fraction=0.3", "slow_fraction + fast_fraction = 1.05: must be <= 1"),
     ("reference.theta_lo=1.0471975511965976", "must differ from theta_hi"),

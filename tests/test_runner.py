@@ -18,7 +18,7 @@ def short(plant, preset="default", *extra, duration=1.0):
 
 
 def test_manipulator_default_tracks_60s():
-    """The Done-when of issue 3: 60 s, default preset, errors small after the start."""
+    """The paper's arm scenario: 60 s, default preset, errors small after the start."""
     r = simulate(get_preset("manipulator"))
     m = rollout_metrics(r)
     assert not r.diverged
@@ -28,7 +28,7 @@ def test_manipulator_default_tracks_60s():
 
 
 def test_cart_default_travels_7_cm_in_one_cycle():
-    """Issue 9: 7 cm +- 15 % in the paper's 6.6 s cycle, x_d within 3 % of the cart, tracking."""
+    """The paper's cart: 7 cm +- 15 % in the paper's 6.6 s cycle, x_d within 3 % of the cart, tracking."""
     r = simulate(get_preset("vibro-cart"), keep=True)
     m = rollout_metrics(r)
     assert not r.diverged

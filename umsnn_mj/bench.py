@@ -4,7 +4,7 @@ Per plant, in this process, over the same number of physics steps on the same mo
 after a warm-up (numba's compiled step loads from its cache), best of ``repeats``:
 
 * ``mj_step``: bare ``mujoco.mj_step`` from Python on the model at rest (the baseline
-  of the ratios, as in 0.1.0);
+  of the ratios);
 * ``replay``: the closed loop's own torques and disturbances replayed open loop in a
   compiled loop: bare physics along the same trajectory (the solver's work depends on
   the state; at rest it does less);
@@ -166,7 +166,7 @@ def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = Tr
         replay = f"{r['replay_us']:.2f} us" if "replay_us" in r else "-"
         print(f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
               f"{replay:>11}{cell('loop'):>24}{cell('full'):>24}{cell('default'):>24}")
-    print("targets (issue 8): arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
+    print("targets: arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
     if processes:
         long = long or {}
         print("\nwhole runs (child processes, default preset and log rate):")

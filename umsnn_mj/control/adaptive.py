@@ -43,7 +43,7 @@ Choices the paper leaves open (each a ControllerConfig field, defaults documente
     :mod:`umsnn_mj.control.rbf`: diagonal or random centres, optional per-dimension scaling of z).
 States are integrated with explicit Euler at the control period.
 
-Deviations from the printed law for long runs (issue 9), each a switch, all off by default
+Deviations from the printed law for long runs, each a switch, all off by default
 (off = the law above, bit for bit). The printed law diverges at 340 s on the default arm: q2
 follows its zero dynamics away from q2d, |delta_n| grows, and (a) the Euler step of the
 finite-time law 40d overshoots eta = 0 every step, a 2-cycle of amplitude

@@ -1,4 +1,4 @@
-"""Cross-check: MuJoCo against the paper's equations (issue 2, item 5).
+"""Cross-check: MuJoCo against the paper's equations.
 
 One file per kind of check, each a function returning a plain dict
 ``{"plant", "check", "rows": [...], "details": {...}}``; every row is

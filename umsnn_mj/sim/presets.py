@@ -53,7 +53,7 @@ def manipulator_default() -> RunConfig:
     * sgn() replaced by tanh(x / 0.05) in tau_n (less chattering; sgn stays a flag);
     * Y_c as derived from eq 22 (the printed one carries a stray overall minus sign);
     * the projection labels of the proof of Corollary 1, not of eq (40e);
-    * for runs longer than about 4 minutes (issue 9): tau_n's magnitude saturated at 40 N m,
+    * for runs longer than about 4 minutes: tau_n's magnitude saturated at 40 N m,
       tau_n = -sgn(delta_c) min(|delta_n| (|eta| + K2), 40), and the passive angle error taken
       on the circle, q2_tilde = q2 - q2d wrapped into [-pi, pi) (``controller.tau_n_max``,
       ``controller.wrap_qn``). The printed law diverges at 340 s (466 s with the MJCF's motor
@@ -112,9 +112,9 @@ def cart_default() -> RunConfig:
       return over 12.5 % (0.825 s; it breaks friction, the cart slides forward, reverses and
       slides back), and a hold at pi/3 for the last 12.5 % while the cart slides out and stops,
       so every cycle starts from rest and travels the same (7.11 cm; x_d 6.99 cm). theta_d(0) =
-      pi/3 = theta(0) at rest. The issue's single stroke (85 % / 15 %, no hold) has travelled 7.07 cm
-      at 6.6 s but is still sliding back then: from the second cycle on it travels 5.73 cm
-      per cycle. v0.1's stroke is ``reference.shape=v0.1`` (4.26 cm in 6.6 s);
+      pi/3 = theta(0) at rest. A single stroke (85 % / 15 %, no hold) travels 7.07 cm at 6.6 s
+      but is still sliding back then: from the second cycle on it travels 5.73 cm per cycle.
+      An asymmetric stroke with no hold is ``reference.shape=stroke`` (4.26 cm in 6.6 s);
     * x_d from the cart row with Coulomb friction, stiction and the normal force N(t) that
       theta_d gives (``reference.normal=dynamic``), the contact model's reading of mu = 0.01."""
     return RunConfig(

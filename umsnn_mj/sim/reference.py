@@ -24,7 +24,7 @@ theta_hi = pi/3 -> theta_lo = -pi/3 whose horizontal force on the cart stays bel
 friction limit (the cart sticks), a fast return that breaks friction (the cart slides
 forward), and a hold at theta_hi while the cart slides out and stops, so each cycle
 starts from rest and travels the same. theta_d(0) = pi/3 = theta(0), at rest. Shape
-"v0.1" is the reference of v0.1.0 (slow 2.2 s, fast 0.5 s, +-0.5 rad about theta(0)).
+"stroke" is an asymmetric stroke about theta(0) with no hold (slow 2.2 s, fast 0.5 s, +-0.5 rad).
 theta_d is closed form in t. x_d is the cart row of eq (52) along theta_d with Coulomb
 friction, stiction and the normal force that theta_d gives (``normal="dynamic"``),
 integrated by :mod:`umsnn_mj.plants.stick_slip`, whose state (x, x_dot) carries across
@@ -68,7 +68,7 @@ def smoothstep(tau):
 
 @dataclass(frozen=True)
 class ManipulatorReferenceConfig:
-    amplitude: float = 0.5 * np.pi  # rad: q1d = amplitude (1 + sin(omega t)) + offset ... as printed
+    amplitude: float = 0.5 * np.pi  # rad: q1d = amplitude (1 + sin(omega t)), as printed (0.5 pi)
     omega: float = 0.1  # rad/s
     ramp: float = 3.0  # s, blend from q1(0) into the printed q1d; 0 = as printed
     q2d_friction: bool = True  # eq 51 as printed includes F_n
@@ -139,13 +139,13 @@ def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
 
 # --- vibro-driven cart --------------------------------------------------------------------
 
-CART_SHAPES = ("cycle", "v0.1")
+CART_SHAPES = ("cycle", "stroke")
 NORMAL_FORCES = ("dynamic", "static")
 
 
 @dataclass(frozen=True)
 class CartReferenceConfig:
-    shape: Literal["cycle", "v0.1"] = "cycle"  # one motion cycle (default), or v0.1.0's asymmetric stroke
+    shape: Literal["cycle", "stroke"] = "cycle"  # one motion cycle (default), or an asymmetric stroke
     # shape "cycle": per period, a slow stroke theta_hi -> theta_lo, a fast return, a hold at theta_hi
     period: float = 6.6  # s, one motion cycle (the paper: "6.6 s which is one full motion cycle")
     slow_fraction: float = 0.75  # of the period: the slow stroke (friction holds the cart)
@@ -153,7 +153,7 @@ class CartReferenceConfig:
     theta_hi: float = float(np.pi / 3)  # rad, where each cycle starts and ends (= theta(0))
     theta_lo: float = float(-np.pi / 3)  # rad, the end of the slow stroke
     blend: float = 1.0  # s, blend theta(0) - theta_hi out (quintic); no-op when q0 = theta_hi
-    # shape "v0.1": slow/fast strokes over theta0 +- amplitude, period slow + fast
+    # shape "stroke": slow/fast strokes over theta0 +- amplitude, period slow + fast
     amplitude: float = 0.5  # rad
     slow: float = 2.2  # s
     fast: float = 0.5  # s
@@ -232,11 +232,11 @@ def theta_reference(t: np.ndarray, theta0: float, c: CartReferenceConfig):
     """theta_d, theta_dot_d, theta_ddot_d at times t, closed form (chunks need no state)."""
     if c.shape == "cycle":
         return theta_cycle(t, theta0, c)
-    return theta_v01(np.asarray(t, dtype=float), theta0, c)
+    return theta_stroke(np.asarray(t, dtype=float), theta0, c)
 
 
-def theta_v01(t: np.ndarray, theta0: float, c: CartReferenceConfig):
-    """Shape "v0.1": asymmetric periodic theta_d: slow theta0 -> theta0-A (over ``slow``, half
+def theta_stroke(t: np.ndarray, theta0: float, c: CartReferenceConfig):
+    """Shape "stroke": asymmetric periodic theta_d: slow theta0 -> theta0-A (over ``slow``, half
     the stroke at half the acceleration), then repeat
     [fast theta0-A -> theta0+A, slow theta0+A -> theta0-A]."""
     lo, hi = theta0 - c.amplitude, theta0 + c.amplitude

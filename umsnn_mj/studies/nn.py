@@ -1,4 +1,4 @@
-"""The NN claim (issue 9, part 5): does chi_hat = W_hat^T phi(z) approximate chi(z)?
+"""The NN claim: does chi_hat = W_hat^T phi(z) approximate chi(z)?
 
 The paper (Sec. 4.1, Figs. 6-7) says the RBFNN approximates chi(z), the passive row of
 eq (22). Our measure is the run metric ``nn_rel_error`` = RMS(chi - chi_hat) / RMS(chi)
