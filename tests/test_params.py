@@ -10,6 +10,7 @@ a compiled model that follows them.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -252,3 +253,14 @@ def test_installed_package_ships_its_models(tmp_path):
     assert nbody == "3"
     if "site-packages" in pkg:  # a wheel install: the models live inside the package
         assert models.startswith(os.path.dirname(pkg))
+
+
+@pytest.mark.parametrize("plant,key", [("manipulator", "params.m2=-1"), ("vibro-cart", "params.M=0"),
+                                       ("vibro-cart", "params.friction_model=ice")])
+def test_a_bad_parameter_error_names_the_key_the_user_typed(plant, key):
+    from umsnn_mj.errors import ConfigError
+    from umsnn_mj.sim.config import apply_overrides
+    from umsnn_mj.sim.presets import get_preset
+
+    with pytest.raises(ConfigError, match="^" + re.escape(key.split("=")[0] + " = ")):
+        apply_overrides(get_preset(plant), [key])

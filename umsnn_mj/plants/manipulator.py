@@ -69,17 +69,17 @@ class ManipulatorParams:
         for name in ("m1", "m2", "l1", "l2", "lc1", "lc2", "I1", "I2", "g"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"manipulator.{name} = {v!r}: must be a finite number > 0")
+                raise ConfigError(f"params.{name} = {v!r}: must be a finite number > 0")
         for name in ("fv1", "fv2", "c1", "c2"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"manipulator.{name} = {v!r}: must be a finite number >= 0")
+                raise ConfigError(f"params.{name} = {v!r}: must be a finite number >= 0")
         for name in ("a1", "a2", "dist_freq"):
             if not np.isfinite(getattr(self, name)):
-                raise ConfigError(f"manipulator.{name} must be finite")
+                raise ConfigError(f"params.{name} must be finite")
         if self.gravity not in GRAVITY_MODES:
             raise ConfigError(
-                f"manipulator.gravity = {self.gravity!r}: allowed {', '.join(GRAVITY_MODES)}"
+                f"params.gravity = {self.gravity!r}: allowed {', '.join(GRAVITY_MODES)}"
             )
 
     @classmethod

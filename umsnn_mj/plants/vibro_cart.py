@@ -63,17 +63,17 @@ class VibroCartParams:
         for name in ("M", "m", "l", "g"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"vibro-cart.{name} = {v!r}: must be a finite number > 0")
+                raise ConfigError(f"params.{name} = {v!r}: must be a finite number > 0")
         for name in ("mu", "k", "c", "fv_cart"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"vibro-cart.{name} = {v!r}: must be a finite number >= 0")
+                raise ConfigError(f"params.{name} = {v!r}: must be a finite number >= 0")
         for name in ("a1", "a2", "dist_freq"):
             if not np.isfinite(getattr(self, name)):
-                raise ConfigError(f"vibro-cart.{name} must be finite")
+                raise ConfigError(f"params.{name} must be finite")
         if self.friction_model not in FRICTION_MODELS:
             raise ConfigError(
-                f"vibro-cart.friction_model = {self.friction_model!r}: "
+                f"params.friction_model = {self.friction_model!r}: "
                 f"allowed {', '.join(FRICTION_MODELS)}"
             )
 

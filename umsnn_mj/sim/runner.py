@@ -263,7 +263,7 @@ class Simulation:
             sinks.append(self._recorder)
         bar = None
         if progress:
-            from tqdm import tqdm
+            from umsnn_mj.progress import bar as tqdm
 
             bar = tqdm(total=self.n, unit="step", desc=f"{self.cfg.plant}/{self.cfg.preset}",
                        mininterval=0.5, dynamic_ncols=True, unit_scale=True)

@@ -438,9 +438,11 @@ def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str |
         if progress and todo:
             from tqdm import tqdm
 
+            from umsnn_mj.progress import bar as progress_bar
+
             tqdm.monitor_interval = 0  # no monitor thread: the pool may then fork (_start_method)
-            bar = tqdm(total=len(unique), initial=n_skip, unit="rollout", dynamic_ncols=True,
-                       desc=spec.name, smoothing=0.05, file=sys.stderr)
+            bar = progress_bar(total=len(unique), initial=n_skip, unit="rollout", dynamic_ncols=True,
+                               desc=spec.name, smoothing=0.05, file=sys.stderr)
         t_run = time.perf_counter()
 
         def on_result(job: Job, row: dict) -> None:

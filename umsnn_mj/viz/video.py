@@ -535,7 +535,7 @@ def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, heig
     t_render = t_encode = 0.0
     frames = 0
     try:
-        from tqdm import tqdm
+        from umsnn_mj.progress import bar as tqdm
 
         t0 = time.perf_counter()
         frame = next(gen)  # model, GL context, first frame: errors surface before the bar

@@ -1,0 +1,25 @@
+"""Progress bars (tqdm) that suit where stderr goes.
+
+On a terminal a bar redraws in place every ``mininterval`` seconds. When stderr is a file
+or a pipe (a log, CI, ``nohup``), every redraw would be one more line in it, so the bar
+prints at most once per :data:`FILE_INTERVAL_S` seconds (plus its first and last state),
+in ASCII: an hour-long run adds about a hundred lines, not thousands.
+"""
+
+from __future__ import annotations
+
+import sys
+
+FILE_INTERVAL_S = 30.0  # s between two prints of a bar into a file or pipe
+
+
+def bar(file=None, **kw):
+    """A ``tqdm`` bar on ``file`` (default stderr) with ``kw``; rare and ASCII when not a tty."""
+    from tqdm import tqdm
+
+    file = sys.stderr if file is None else file
+    isatty = getattr(file, "isatty", None)
+    if not (isatty is not None and isatty()):
+        kw.update(mininterval=max(kw.get("mininterval", 0.1), FILE_INTERVAL_S), ascii=True,
+                  dynamic_ncols=False, ncols=kw.get("ncols", 100))
+    return tqdm(file=file, **kw)
