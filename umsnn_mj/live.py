@@ -54,6 +54,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 
@@ -369,7 +370,7 @@ class LiveServer:
             for ch in self._channels.values():
                 ch.close()
 
-    def __enter__(self) -> LiveServer:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc) -> None:
