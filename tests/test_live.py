@@ -178,6 +178,8 @@ def test_only_loopback_and_sane_settings():
     with pytest.raises(ConfigError):
         LiveServer(port=0, rate_hz=0)
     with LiveServer(port=0) as a:
+        assert a.url == f"ws://127.0.0.1:{a.port}"
+        assert f"ds.url=ws%3A%2F%2F127.0.0.1%3A{a.port}" in a.app_url()  # the port viewers use
         with pytest.raises(ConfigError, match="port"):
             LiveServer(port=a.port)
 
