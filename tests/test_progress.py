@@ -22,7 +22,7 @@ def test_a_bar_into_a_file_prints_its_first_and_last_state_only():
         for _ in range(10_000):
             b.update(1)
     out = f.getvalue()
-    assert b.mininterval == FILE_INTERVAL_S
+    assert b.mininterval == FILE_INTERVAL_S and b.maxinterval == FILE_INTERVAL_S
     assert _redraws(out) <= 3  # the start, the end and the close; no redraw in between (< 30 s)
     assert "10000/10000" in out and out.isascii()
 
