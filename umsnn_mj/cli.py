@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep-rollouts", type=int, default=8, help="rollouts per sweep measurement")
     p.add_argument("--sweep-duration", type=float, default=60.0, help="seconds per sweep rollout")
     p = sub.add_parser("sweep", help="run a study (grid, random, Monte-Carlo, variants) from a TOML spec")
-    p.add_argument("spec", help="TOML spec (see README, 'Sweep specs')")
+    p.add_argument("spec", help="TOML spec (see docs/sweeps.md)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (backend ray)")
     p.add_argument("--workers", type=int, default=None, help="parallel rollouts (default: all cores)")

@@ -8,7 +8,7 @@ relative to link 1, as in eq (50):
 Everything here is a pure function of (q, qd, params); no mujoco import except
 in :func:`load_model`.
 
-Choices where the paper is ambiguous (also in the README):
+Choices where the paper is ambiguous (also in docs/deviations.md):
   * Gravity. The text says the arm moves in the horizontal plane, yet G(q)
     contains g. Default ``gravity="horizontal"``: G = 0 (MuJoCo's gravity along
     -z, normal to the arm's plane). ``gravity="printed"`` gives exactly the

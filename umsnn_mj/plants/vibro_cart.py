@@ -9,7 +9,7 @@ vertical, x (passive, non-collocated) the cart position. Eq (52):
     C = [[0, 0], [m l sin(theta) theta_dot, 0]]
     K = diag(k, 0),  G = [-m g l sin(theta), 0],  F = [c theta_dot, f]
 
-Choices where the paper is ambiguous (also in the README):
+Choices where the paper is ambiguous (also in docs/deviations.md):
   * The cart friction f. The paper gives "mu = 0.01 N/ms" (a viscous unit) but
     the cart moves by stick-slip, which needs dry friction. Default: Coulomb
     friction with coefficient mu = 0.01 through real floor contact in MuJoCo

@@ -21,7 +21,7 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 
 ``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
 writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
-measured: README, "Long horizons"). ``candidates`` and ``robust`` start every candidate from the
+measured: docs/long_horizon.md). ``candidates`` and ``robust`` start every candidate from the
 printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
 ``examples/long_horizon.toml`` does, and so does ``torque`` (the printed law of the default and
 theorem1 presets: when its torque first leaves 60 N m).
