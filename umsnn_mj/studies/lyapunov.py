@@ -19,7 +19,7 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 * :func:`mechanism`: the eta 2-cycle and the sampled loop's gain limit behind the blow-up;
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
-``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
+``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,robust,cart,steer,mechanism,figure} --out DIR``
 writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
 measured: docs/long_horizon.md). ``candidates`` and ``robust`` start every candidate from the
 printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
