@@ -9,7 +9,7 @@ vertical, x (passive, non-collocated) the cart position. Eq (52):
     C = [[0, 0], [m l sin(theta) theta_dot, 0]]
     K = diag(k, 0),  G = [-m g l sin(theta), 0],  F = [c theta_dot, f]
 
-Choices where the paper is ambiguous (also in the README):
+Choices where the paper is ambiguous (also in docs/deviations.md):
   * The cart friction f. The paper gives "mu = 0.01 N/ms" (a viscous unit) but
     the cart moves by stick-slip, which needs dry friction. Default: Coulomb
     friction with coefficient mu = 0.01 through real floor contact in MuJoCo
@@ -64,17 +64,17 @@ class VibroCartParams:
         for name in ("M", "m", "l", "g"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
-                raise ConfigError(f"vibro-cart.{name} = {v!r}: must be a finite number > 0")
+                raise ConfigError(f"params.{name} = {v!r}: must be a finite number > 0")
         for name in ("mu", "k", "c", "fv_cart"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"vibro-cart.{name} = {v!r}: must be a finite number >= 0")
+                raise ConfigError(f"params.{name} = {v!r}: must be a finite number >= 0")
         for name in ("a1", "a2", "dist_freq"):
             if not np.isfinite(getattr(self, name)):
-                raise ConfigError(f"vibro-cart.{name} must be finite")
+                raise ConfigError(f"params.{name} must be finite")
         if self.friction_model not in FRICTION_MODELS:
             raise ConfigError(
-                f"vibro-cart.friction_model = {self.friction_model!r}: "
+                f"params.friction_model = {self.friction_model!r}: "
                 f"allowed {', '.join(FRICTION_MODELS)}"
             )
 

@@ -1,4 +1,4 @@
-"""Long horizons (issue 9): how far q2 departs from q2d, how fast, and when the torque leaves 60 N m.
+"""Long horizons: how far q2 departs from q2d, how fast, and when the torque leaves 60 N m.
 
 The passive link of the arm obeys the passive row of eq (50) whatever the law does. Along
 q1 = q1d that row is the zero dynamics, and q2d (eq 51) is one of its solutions, started at
@@ -19,9 +19,9 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 * :func:`mechanism`: the eta 2-cycle and the sampled loop's gain limit behind the blow-up;
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
-``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
+``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,robust,cart,steer,mechanism,figure} --out DIR``
 writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
-measured: README, "Long horizons"). ``candidates`` and ``robust`` start every candidate from the
+measured: docs/long_horizon.md). ``candidates`` and ``robust`` start every candidate from the
 printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
 ``examples/long_horizon.toml`` does, and so does ``torque`` (the printed law of the default and
 theorem1 presets: when its torque first leaves 60 N m).
@@ -43,7 +43,7 @@ import numpy as np
 from umsnn_mj.sim.config import RunConfig, apply_overrides
 from umsnn_mj.sim.reference import _q1d
 
-TAU_LIMIT = 60.0  # N m, the torque bound of issue 9 (the paper's Fig. 5 shows [-20, 50])
+TAU_LIMIT = 60.0  # N m, the long-horizon torque bound (the paper's Fig. 5 shows [-20, 50])
 
 
 # --- eq 51 alone, compiled, many initial conditions at once --------------------------------
