@@ -78,7 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="seed (recorded; used by randomised studies)")
     p.add_argument("--out", help="run directory (default runs/<timestamp>-<plant>-<preset>; "
                                  "'.partial' while running, '.incomplete' if stopped early)")
-    p.add_argument("--mjcf", help="run on your own MJCF of the plant (same joint/body names)")
+    p.add_argument("--mjcf", help="run on your own MJCF of the plant, simulated as written (the same "
+                                  "joint and actuator names); params then set the law's nominal model only")
+    p.add_argument("--mjcf-params", action="store_true",
+                   help="with --mjcf: apply params (and model_error_pct) to your MJCF too; a warning "
+                        "names every value they replace")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also render video.mp4 from the log")
     p.add_argument("--no-scene", action="store_true",
@@ -233,6 +237,8 @@ def _dispatch(args) -> int:
 
         if args.mjcf:
             args.overrides.append(f"mjcf={args.mjcf}")
+        if args.mjcf_params:
+            args.overrides.append("mjcf_params=true")
         if args.no_scene:
             args.overrides.append("log.scene=false")
         if args.realtime and not args.live:

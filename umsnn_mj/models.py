@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from umsnn_mj.errors import ModelError
 
@@ -83,3 +84,77 @@ def find(spec_get, name: str, kind: str, path) -> object:
     if el is None:
         raise ModelError(f"MJCF {path}: no {kind} named {name!r}")
     return el
+
+
+def load_user_model(path, *, timestep=None, integrator=None, motor_limit=True, return_xml=False):
+    """A user's MJCF compiled as written, but for the run's sim options (timestep, integrator,
+    the motor limit's clamp switch)."""
+    spec = load_spec(path)
+    if timestep is not None:
+        spec.option.timestep = timestep
+    if integrator is not None:
+        spec.option.integrator = integrator_enum(integrator)
+    if not motor_limit:
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
+    model = compile_spec(spec, path)
+    return (model, spec.to_xml()) if return_xml else model
+
+
+def overwritten_values(before: mujoco.MjModel, after: mujoco.MjModel) -> list[str]:
+    """'<element> <field> <old> -> <new>' for every mass, centre of mass, inertia, body position,
+    damping, friction loss and the gravity that differ between two compilations of one MJCF."""
+    out = []
+
+    def name(kind, i):
+        return mujoco.mj_id2name(before, kind, i) or f"#{i}"
+
+    fields = (("body_mass", mujoco.mjtObj.mjOBJ_BODY, "mass"), ("body_ipos", mujoco.mjtObj.mjOBJ_BODY, "ipos"),
+              ("body_inertia", mujoco.mjtObj.mjOBJ_BODY, "inertia"), ("body_pos", mujoco.mjtObj.mjOBJ_BODY, "pos"),
+              ("dof_damping", mujoco.mjtObj.mjOBJ_DOF, "damping"),
+              ("dof_frictionloss", mujoco.mjtObj.mjOBJ_DOF, "frictionloss"))
+    for attr, kind, label in fields:
+        a, b = getattr(before, attr), getattr(after, attr)
+        if a.shape != b.shape:
+            continue
+        for i in range(len(a)):
+            if not np.allclose(a[i], b[i], rtol=1e-12, atol=0.0):
+                if kind == mujoco.mjtObj.mjOBJ_DOF:
+                    label_i = mujoco.mj_id2name(before, mujoco.mjtObj.mjOBJ_JOINT, int(before.dof_jntid[i])) or f"#{i}"
+                else:
+                    label_i = name(kind, i)
+                out.append(f"{label_i} {label} {_fmt(a[i])} -> {_fmt(b[i])}")
+    if not np.allclose(before.opt.gravity, after.opt.gravity):
+        out.append(f"gravity {_fmt(before.opt.gravity)} -> {_fmt(after.opt.gravity)}")
+    return out
+
+
+def _fmt(x) -> str:
+    x = np.atleast_1d(x)
+    return f"{x[0]:.6g}" if len(x) == 1 else "(" + ", ".join(f"{v:.6g}" for v in x) + ")"
+
+
+def check_plant_model(model: mujoco.MjModel, plant, where) -> None:
+    """The model has the plant's two joints (a hinge where the paper's q is an angle, a slide
+    where it is a length) and its actuator; one ModelError line naming what is missing."""
+    from umsnn_mj.errors import ModelError
+
+    for jname, unit in zip(plant.joints, plant.units):
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)
+        if jid < 0:
+            raise ModelError(f"{where}: no joint named {jname!r} (plant {plant.name} needs joints "
+                             f"{', '.join(plant.joints)} and actuator {plant.actuator!r})")
+        want = mujoco.mjtJoint.mjJNT_HINGE if unit == "rad" else mujoco.mjtJoint.mjJNT_SLIDE
+        if model.jnt_type[jid] != want:
+            raise ModelError(f"{where}: joint {jname!r} must be a "
+                             f"{'hinge' if unit == 'rad' else 'slide'} (plant {plant.name})")
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator) < 0:
+        raise ModelError(f"{where}: no actuator named {plant.actuator!r} (plant {plant.name}): add "
+                         f"<motor name=\"{plant.actuator}\" joint=\"{plant.joints[0]}\"/> to <actuator>")
+    if model.nu != 1:
+        raise ModelError(f"{where}: {model.nu} actuators; plant {plant.name} drives one, {plant.actuator!r}")
+
+
+def extra_joints(model: mujoco.MjModel, plant) -> list[str]:
+    """Joints of the model beyond the plant's two (simulated, but not in the paper's q nor logged)."""
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in range(model.njnt)]
+    return [n for n in names if n not in plant.joints]

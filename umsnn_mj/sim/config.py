@@ -148,7 +148,8 @@ class RunConfig:
     perturb: PerturbConfig = field(default_factory=PerturbConfig)
     q0: tuple[float, float] = (0.09, -0.09)  # rad (cart: rad, m), initial [q_c, q_n]
     qd0: tuple[float, float] = (0.0, 0.0)  # rad/s (cart: rad/s, m/s), initial velocities
-    mjcf: str = ""  # path of a user MJCF for the plant ("" = the shipped model); params still apply
+    mjcf: str = ""  # path of a user MJCF for the plant ("" = the shipped model): simulated as written
+    mjcf_params: bool = False  # with mjcf: apply params (and model_error_pct) to it too, each overwritten value named
 
     def __post_init__(self) -> None:
         plant = get_plant(self.plant)
@@ -180,6 +181,11 @@ class RunConfig:
         if self.controller.wrap_qn and not plant.passive_revolute:
             raise ConfigError(f"controller.wrap_qn = true: only for a revolute passive joint (the arm), "
                               f"not for {self.plant}'s slide")
+        if self.mjcf and self.model_error_pct and not self.mjcf_params:
+            raise ConfigError("model_error_pct with mjcf: your MJCF is the simulated plant as written; "
+                              "add mjcf_params=true (--mjcf-params) to apply params and the errors to it")
+        if self.mjcf_params and not self.mjcf:
+            raise ConfigError("mjcf_params = true: only with mjcf (the shipped models always carry params)")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: a non-negative integer")
 
@@ -335,7 +341,7 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
             d[parts[0]][parts[1]] = _to_jsonable(_coerce(raw, hints[parts[1]], key))
         elif parts[0] == "model_error_pct" and len(parts) == 2:
             d["model_error_pct"][parts[1]] = _coerce(raw, float, key)
-        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law", "mjcf"):
+        elif len(parts) == 1 and parts[0] in ("seed", "q0", "qd0", "law", "mjcf", "mjcf_params"):
             if parts[0] == "law":
                 from umsnn_mj.control.registry import resolve_law
 
@@ -347,7 +353,7 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
             allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, log.*, perturb.*, "
-                       "model_error_pct.*, law, law.*, seed, q0, qd0, mjcf")
+                       "model_error_pct.*, law, law.*, seed, q0, qd0, mjcf, mjcf_params")
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)
 

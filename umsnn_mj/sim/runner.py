@@ -81,10 +81,43 @@ class Rollout:
 
 
 def build_model(cfg: RunConfig, *, return_xml: bool = False):
+    """The MuJoCo model of ``cfg``: the shipped MJCF with the true parameters applied, or the
+    user's ``cfg.mjcf`` as written (only the run's sim options: timestep, integrator, motor
+    limit; the parameters then set the law's nominal model alone), or with ``mjcf_params`` the
+    user's MJCF with the parameters applied, one warning line naming every value they replace."""
+    from umsnn_mj.models import check_plant_model, extra_joints, load_user_model, overwritten_values
+
     plant = get_plant(cfg.plant)
-    return plant.load_model(cfg.true_params(), path=cfg.mjcf or None, timestep=cfg.sim.timestep,
-                            integrator=cfg.sim.integrator, return_xml=return_xml,
-                            motor_limit=cfg.sim.motor_limit)
+    kw = dict(timestep=cfg.sim.timestep, integrator=cfg.sim.integrator,
+              motor_limit=cfg.sim.motor_limit)
+    if cfg.mjcf and not cfg.mjcf_params:
+        out = load_user_model(cfg.mjcf, return_xml=return_xml, **kw)
+    else:
+        out = plant.load_model(cfg.true_params(), path=cfg.mjcf or None, return_xml=return_xml, **kw)
+        if cfg.mjcf:
+            as_written = load_user_model(cfg.mjcf, **kw)
+            changed = overwritten_values(as_written, out[0] if return_xml else out)
+            if changed:
+                _warn_once(f"umsnn-mj: warning: params replace in {cfg.mjcf}: " + "; ".join(changed))
+    model = out[0] if return_xml else out
+    check_plant_model(model, plant, cfg.mjcf or "the shipped model")
+    extra = extra_joints(model, plant)
+    if cfg.mjcf and extra:
+        _warn_once(f"umsnn-mj: warning: {cfg.mjcf}: joints {', '.join(extra)} are simulated but not "
+                   f"in q = [{', '.join(plant.joints)}], so neither the law nor the log sees them")
+    return out
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_once(line: str) -> None:
+    """One warning line on stderr, once per process (a sweep builds the model many times)."""
+    if line not in _WARNED:
+        import sys
+
+        _WARNED.add(line)
+        print(line, file=sys.stderr)
 
 
 def build_controller(cfg: RunConfig) -> Controller:
