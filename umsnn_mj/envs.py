@@ -75,8 +75,9 @@ OBSERVATIONS = ("q", "qdot", "q_d", "qdot_d", "qddot_d", "time")  # names, in or
 ERROR_MARGIN = 0.1  # rad, |q_tilde_c| at which the tracking term of the reward is 0.1
 
 # keyword sections of load(**config_overrides): a dict of key -> value each
-_SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "model_error_pct")
-_TOP_KEYS = ("seed", "q0", "qd0", "law", "mjcf")
+_SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "perturb", "model_error_pct",
+             "law_params")
+_TOP_KEYS = ("seed", "q0", "qd0", "law", "mjcf", "mjcf_params")
 # environment_kwargs that would change the control grid the reference and the law live on
 _GRID_KWARGS = {"n_sub_steps": "sim.control_every", "control_timestep": "sim.control_every"}
 
@@ -220,7 +221,8 @@ def _flatten_overrides(config_overrides: dict) -> dict:
             if not isinstance(value, dict):
                 raise ConfigError(f"{key}={value!r}: a dict of {key} fields, e.g. "
                                   f"{key}={{'name': value}}")
-            flat.update({f"{key}.{k}": v for k, v in value.items()})
+            prefix = "law" if key == "law_params" else key  # a law's own parameters: law.<name>
+            flat.update({f"{prefix}.{k}": v for k, v in value.items()})
         elif key in _TOP_KEYS:
             flat[key] = value
         else:
@@ -236,8 +238,9 @@ def load(plant: str, task: str = "track", *, preset: str = "default", overrides=
 
     The run config is ``get_preset(plant, preset)`` with ``overrides`` (``"key=value"``
     strings, as ``--set``) and then ``config_overrides`` applied: top-level keys
-    (``seed=3``, ``q0=(0.1, -0.1)``, ``law``, ``mjcf``) or one dict per section
-    (``sim={"duration": 2.0}``, ``controller={"K1": 3}``, ``params``, ``reference``, ...).
+    (``seed=3``, ``q0=(0.1, -0.1)``, ``law`` (any law of the registry), ``mjcf``) or one dict per
+    section (``sim={"duration": 2.0}``, ``controller={"K1": 3}``, ``perturb={"q_noise": (1e-3,
+    1e-3)}``, ``law_params={"k": 30}`` for the law's own parameters, ``params``, ...).
     ``random`` is the task's (dm_control's int seed or RandomState; default cfg.seed).
     Unknown plants, tasks, presets and keys raise ConfigError naming what is allowed.
     """

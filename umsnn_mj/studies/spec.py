@@ -502,6 +502,8 @@ def _parse(raw: dict, source: str, default_name: str) -> Spec:
             except ConfigError as exc:
                 raise _err(source, f"{w}.preset", str(exc)) from None
         ov = _flatten({k: x for k, x in v.items() if k not in ("name", "preset")}, w, source)
+        if "law" in ov:  # the variant's law first: its law.<name> keys are checked against it
+            vbase = _check_key(vbase, "law", ov["law"], f"{w}.law", source)
         for k, x in ov.items():
             _check_key(vbase, k, x, f"{w}.{k}", source)
         vs.append(Variant(vname, vpreset, ov))
@@ -655,6 +657,10 @@ def expand(spec: Spec) -> list[Job]:
                         x = d
                         if parts[0] == "model_error_pct":
                             x = d["model_error_pct"].get(parts[1], 0.0)
+                        elif parts[0] == "law" and len(parts) == 2:  # the run's law's parameter
+                            from umsnn_mj.control.registry import resolve_law
+
+                            x = getattr(resolve_law(cfg.law).params(cfg), parts[1], None)
                         else:
                             for p in parts:
                                 x = x[p]
