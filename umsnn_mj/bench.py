@@ -117,6 +117,40 @@ def bench_plant(plant: str, *, steps: int = 300_000, repeats: int = 3, fast: boo
     return out
 
 
+EXAMPLE_LAW = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples",
+                           "laws", "sliding_mode.py") + ":SlidingMode"
+
+
+def bench_law(plant: str, law: str, *, steps: int = 20_000, repeats: int = 3) -> dict:
+    """A law's closed loop (no log) per control step against bare mj_step per control step
+    (``control_every`` physics steps), warm, best of ``repeats``: what a law called from Python
+    costs beside the physics."""
+    from umsnn_mj.sim.runner import Simulation
+
+    cfg = apply_overrides(get_preset(plant), [f"law={law}"])
+    cfg = apply_overrides(cfg, [f"sim.duration={steps * cfg.sim.control_period}"])
+    model = build_model(cfg)
+    Simulation(apply_overrides(cfg, ["sim.duration=0.01"]), model=model).run()  # warm-up
+    loop, bare, fast = float("inf"), float("inf"), None
+    for _ in range(repeats):
+        sim = Simulation(cfg, model=model)
+        sim.run()
+        loop, fast = min(loop, sim.loop_seconds), sim.fast
+        bare = min(bare, _bare(model, sim.k * cfg.sim.control_every))
+    return {"plant": plant, "law": law, "fast": fast, "steps": steps, "loop_us": loop / steps * 1e6,
+            "bare_us": bare / steps * 1e6, "ratio": loop / bare}
+
+
+def print_laws(rows: list[dict]) -> None:
+    print("\na law's step: closed loop (no log) per control step, and ratio to bare mj_step over "
+          "the same physics (best of 3)")
+    for r in rows:
+        path = "compiled" if r["fast"] else "python"
+        name = r["law"] if ":" not in r["law"] else r["law"].rsplit("/", 1)[-1]
+        print(f"  {r['plant']:<12}{name:<34}{path:<10}{r['loop_us']:>8.2f} us  "
+              f"mj_step {r['bare_us']:>7.2f} us  {r['ratio']:.2f}x")
+
+
 def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
     """One ``umsnn-mj run`` in a child process: peak RSS, time to first step, log size."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -148,7 +182,11 @@ DURATIONS = {"manipulator": (10.0, 300.0), "vibro-cart": (1.0, 20.0)}  # s: shor
 
 
 def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = True,
-              long: dict | None = None) -> int:
+              long: dict | None = None, laws=None) -> int:
+    laws = list(laws) if laws else ["pd"] + ([EXAMPLE_LAW] if os.path.isfile(EXAMPLE_LAW.rsplit(":", 1)[0]) else [])
+    law_rows = [bench_law(p, law, steps=min(20_000, max(steps // 15, 1000)))
+                for law in laws for p in ("manipulator", "vibro-cart")]
+    print_laws(law_rows)
     rows = [bench_plant(p, steps=steps) for p in ("manipulator", "vibro-cart")]
     if plain:
         rows += [bench_plant(p, steps=min(steps, 5000), fast=False, repeats=1)

@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="physics steps per measurement (long enough that the log writer's final "
                         "drain is small beside the run)")
     p.add_argument("--plain", action="store_true", help="also time the plain (readable) law")
+    p.add_argument("--law", dest="laws", action="append", default=None, metavar="LAW",
+                   help="a law to time per control step beside bare mj_step (repeat; default: pd "
+                        "and the example law of examples/laws/ in a checkout)")
     p.add_argument("--no-runs", action="store_true",
                    help="skip the whole-run lines (peak RSS, time to first step, log size)")
     p.add_argument("--long-arm", type=float, default=300.0, help="s, the long arm run (short: 10 s)")
@@ -254,7 +257,8 @@ def _dispatch(args) -> int:
         from umsnn_mj.bench import bench_cli
 
         rc = bench_cli(steps=args.steps, plain=args.plain, processes=not args.no_runs,
-                       long={"manipulator": args.long_arm, "vibro-cart": args.long_cart})
+                       long={"manipulator": args.long_arm, "vibro-cart": args.long_cart},
+                       laws=args.laws)
         if not args.no_sweep:
             from umsnn_mj.studies.sweep import bench_sweep
 
