@@ -80,9 +80,8 @@ def test_gradient_law_learns_a_realisable_target():
 def test_basis_matrix_is_the_laws_basis():
     cfg = apply_overrides(get_preset("manipulator"), SCALED)
     from umsnn_mj.control import rbf
-    from umsnn_mj.sim.runner import build_controller
 
-    ctrl = build_controller(cfg)
+    ctrl = nn._law(cfg)
     z = np.random.default_rng(3).normal(size=(5, 10))
     want = np.array([rbf.basis(rbf.scaled(zi, ctrl.z_offset, ctrl.z_scale), ctrl.centres,
                                cfg.controller.rbf_width) for zi in z])

@@ -60,7 +60,8 @@ def test_scores_are_fractions_of_the_non_zero_levels():
 
 
 def test_unknown_law_is_one_line():
-    with pytest.raises(ConfigError, match="allowed paper, theorem1, pd, computed-torque"):
+    with pytest.raises(ConfigError, match="unknown law 'lqr'.*or a scorecard name: paper, theorem1, pd, "
+                                          "computed-torque"):
         rb.build_spec("manipulator", ["paper", "lqr"], out="x")
 
 

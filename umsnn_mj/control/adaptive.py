@@ -319,6 +319,13 @@ class AdaptiveNNController:
         eq.w_dot(self.g, self.state.W_hat, np.asarray(phi, dtype=float), float(delta_n), d)
         return d
 
+    def W_hat_next(self, d_W: np.ndarray) -> np.ndarray:
+        """W_hat after one Euler step along d_W, rescaled onto the ball tr(W^T W) <= W_N in
+        the "proof" mode (the discrete step never lands on the ball's surface exactly)."""
+        W = np.array(self.state.W_hat, dtype=float)
+        eq.w_apply(self.g, W, np.asarray(d_W, dtype=float))
+        return W
+
     def chi_hat(self, q_tilde, qdot_tilde, ref) -> float:
         """Eqs (22), (10), (11): chi_hat = W_hat^T phi(s), s the scaled input; phi is kept in
         ``self.phi`` for the weights' step."""

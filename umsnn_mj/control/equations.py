@@ -267,6 +267,12 @@ def w_step(g, W, phi, dn, d):
     """One Euler step of :func:`w_dot` (``d`` scratch of W's size); in the "proof" mode W_hat is
     then rescaled onto the ball tr(W^T W) <= W_N (a discrete step never lands on it exactly)."""
     w_dot(g, W, phi, dn, d)
+    w_apply(g, W, d)
+
+
+@numba.njit(cache=True, nogil=True)
+def w_apply(g, W, d):
+    """W_hat += dt d, then (projection "proof") W_hat rescaled onto the ball tr(W^T W) <= W_N."""
     nk = W.shape[0]
     nrm2 = 0.0
     for j in range(nk):

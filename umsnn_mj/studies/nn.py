@@ -104,10 +104,13 @@ def least_squares(phi: np.ndarray, chi: np.ndarray, *, W_N: float | None = None)
 
 
 def _law(cfg):
-    """A readable controller for cfg (its W_hat_dot and W_hat_next are the law's)."""
+    """The paper's readable controller for cfg (its W_hat_dot and W_hat_next are the law's)."""
+    from umsnn_mj.plants import get_plant
     from umsnn_mj.sim.runner import build_controller
 
-    return build_controller(cfg)
+    law = build_controller(cfg)
+    law.reset(get_plant(cfg.plant).nominal(cfg), cfg)
+    return law.law
 
 
 def replay_law(cfg, phi: np.ndarray, delta_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
