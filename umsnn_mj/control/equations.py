@@ -336,6 +336,50 @@ def law_step(t, y, ref, g, centres, zmap, st, w, out):
         out[5 + i], out[7 + i], out[9 + i], out[11 + i], out[13 + i] = qt[i], qdt[i], delta[i], rho[i], rhod[i]
 
 
+# --- the baselines (control.baselines), written once too ----------------------------------------
+
+@numba.njit(cache=True, nogil=True)
+def pd_torque(kp, kd, qt0, qdt0):
+    """PD on the driven joint: tau = -kp q_tilde_c - kd qdot_tilde_c."""
+    return -kp * qt0 - kd * qdt0
+
+
+@numba.njit(cache=True, nogil=True)
+def _terms(plant, q, qd, pn, out):
+    if plant == 0:
+        _arm.terms(q, qd, pn, out)
+    else:
+        _cart.terms(q, qd, pn, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def ct_torque(plant, q, qd, qt0, qdt0, qddot_d0, kp, kd, stick_speed, pn, w):
+    """Collocated partial feedback linearisation on the nominal model (Spong): with
+    v = qddot_d,c - kd qdot_tilde_c - kp q_tilde_c, the passive row
+    D_nc v + D_nn qddot_n + h_n = 0 eliminated:
+        tau = D_cc v + D_cn qddot_n + h_c,   qddot_n = -(D_nc v + h_n) / D_nn.
+    ``stick_speed`` > 0 makes it stick/slip-aware: while |qdot_n| <= stick_speed the passive
+    joint is at rest, and its Coulomb friction holds it as long as the force it must hold,
+    hold = D_nc v + h_n (h_n without its Coulomb term), is within the Coulomb bound F_c: then
+    qddot_n = 0 (tau = D_cc v + h_c); beyond it the joint breaks away against the friction,
+    qddot_n = -(hold - F_c sgn(hold)) / D_nn. ``w`` is scratch of 8."""
+    D = w[0:6]
+    v = qddot_d0 - kd * qdt0 - kp * qt0
+    if stick_speed > 0.0 and abs(qd[1]) <= stick_speed:
+        rest = w[6:8]
+        rest[0] = qd[0]
+        rest[1] = 0.0  # sgn(0) = 0: h without the passive Coulomb term
+        _terms(plant, q, rest, pn, D)
+        hold = D[2] * v + D[5]
+        fc = _arm.coulomb_passive(pn) if plant == 0 else _cart.coulomb_passive(pn)
+        if abs(hold) <= fc:
+            return D[0] * v + D[4]
+        qdd_n = -(hold - fc * np.sign(hold)) / D[3]
+        return D[0] * v + D[1] * qdd_n + D[4]
+    _terms(plant, q, qd, pn, D)
+    return (D[0] - D[1] * D[2] / D[3]) * v + D[4] - D[1] * D[5] / D[3]
+
+
 def work_size(n_alpha: int, n_nodes: int) -> int:
     """Length of the scratch array law_step (and the compiled loop's record of it) works in."""
     return 49 + 2 * (n_alpha + n_nodes)

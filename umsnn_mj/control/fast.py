@@ -157,16 +157,7 @@ def control_step(t, y, ytrue, ref, g, centres, zmap, st, p, r, w):
 
 # the baselines (control.baselines): law code and gains in ``bg``
 LAW_CODE = {"adaptive-nn": 0, "pd": 1, "computed-torque": 2}
-BG_LAW, BG_KP, BG_KD = range(3)
-
-
-@numba.njit(cache=True, nogil=True)
-def _bias_terms(plant, q, qd, pn, out):
-    """D (4) and h (2) of the nominal model (the plant module's ``terms``)."""
-    if plant == 0:
-        _arm.terms(q, qd, pn, out)
-    else:
-        _cart.terms(q, qd, pn, out)
+BG_LAW, BG_KP, BG_KD, BG_STICK = range(4)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -189,12 +180,9 @@ def baseline_step(t, y, ytrue, ref, g, bg, p, pn, r, w):
         delta[i] = qd[i] - rho[i]
     kp, kd = bg[BG_KP], bg[BG_KD]
     if int(bg[BG_LAW]) == 1:
-        tau = -kp * qt[0] - kd * qdt[0]
+        tau = eq.pd_torque(kp, kd, qt[0], qdt[0])
     else:
-        Dh = w[22:28]
-        _bias_terms(plant, q, qd, pn, Dh)
-        v = ref[4] - kd * qdt[0] - kp * qt[0]
-        tau = (Dh[0] - Dh[1] * Dh[2] / Dh[3]) * v + Dh[4] - Dh[1] * Dh[5] / Dh[3]
+        tau = eq.ct_torque(plant, q, qd, qt[0], qdt[0], ref[4], kp, kd, bg[BG_STICK], pn, w[22:30])
     _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, tau, 0.0, 0.0)
     for i in range(na + 3):
         r[C_ALPHA + i] = 0.0  # alpha_hat, w_hat_norm, eta, kappa: a baseline does not adapt

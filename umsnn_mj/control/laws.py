@@ -103,7 +103,7 @@ class _Baseline(Controller):
                                 centres=np.zeros((self.config.controller.n_nodes, 10)),
                                 zmap=np.vstack((np.zeros(10), np.ones(10))),
                                 bgains=np.array([fast.LAW_CODE[self.name], self.params.kp,
-                                                 self.params.kd], dtype=float))
+                                                 self.params.kd, self.params.stick_speed], dtype=float))
 
 
 class PD(_Baseline):

@@ -100,7 +100,7 @@ class NominalModel:
         self.params = params
         self.alpha = np.asarray(params.alpha(), dtype=float)
         self._m = plant.module
-        self._pk = plant.module.pack_params(params)
+        self._pk = self.packed = plant.module.pack_params(params)
         self._zero = np.zeros(2)
 
     def terms(self, q, qdot) -> tuple[np.ndarray, np.ndarray]:

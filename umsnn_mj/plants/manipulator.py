@@ -214,6 +214,12 @@ def chi(q, qd, rho, rho_dot, p: ManipulatorParams) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def coulomb_passive(pk):
+    """The Coulomb friction magnitude on the passive row, as :func:`terms` carries it."""
+    return pk[10]  # c2
+
+
+@numba.njit(cache=True, nogil=True)
 def terms(q, qd, pk, out):
     """D (out[0:4]: d11, d12, d21, d22) and h = C qdot + G + F(qdot) (out[4:6]) on packed
     parameters, for laws that use the nominal model (tests/test_plants.py checks them against

@@ -204,6 +204,12 @@ def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def coulomb_passive(pk):
+    """The Coulomb friction magnitude on the passive row, as :func:`terms` carries it."""
+    return pk[4] * (pk[0] + pk[1]) * pk[3]  # mu (M + m) g
+
+
+@numba.njit(cache=True, nogil=True)
 def terms(q, qd, pk, out):
     """D (out[0:4]) and h = C qdot + G + K q + F(qdot) (out[4:6]) on packed parameters, for
     laws that use the nominal model (checked against the matrices in tests/test_plants.py)."""
