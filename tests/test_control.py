@@ -307,3 +307,32 @@ def test_baselines_by_hand():
     # the torque makes the analytic plant's qddot_1 equal v = 1 - 10 * 0.1 = 0
     qdd = arm.forward_dynamics(q, qd, tau, 0.0, p, with_disturbance=False)
     assert qdd[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_stick_slip_computed_torque_by_hand():
+    """Computed torque aware of stick/slip: at rest with a small command the cart's friction
+    holds it (qddot_n = 0, tau = D_cc v + h_c); a large command breaks it away against the
+    friction bound; above stick_speed it is the plain elimination."""
+    from umsnn_mj.control import equations as eq
+    from umsnn_mj.plants import vibro_cart as cart
+
+    p = cart.VibroCartParams()
+    pk = cart.pack_params(p)
+    q, rest = np.array([0.4, 0.0]), np.zeros(2)
+    D = cart.mass_matrix(q, p)
+    h0 = cart.bias(q, rest, p) + cart.stiffness(q, p) + cart.friction(rest, p)  # sgn(0) = 0
+    fc = p.mu * (p.M + p.m) * p.g
+    for v in (0.01, 5.0):  # qddot_d0 = v with zero errors: v is the command
+        tau = eq.ct_torque(1, q, rest, 0.0, 0.0, v, 1.0, 1.0, 1e-3, pk, np.zeros(8))
+        hold = D[1, 0] * v + h0[1]
+        if abs(hold) <= fc:  # sticks
+            assert tau == pytest.approx(D[0, 0] * v + h0[0], rel=1e-12)
+        else:  # breaks away: the passive row with friction -fc sgn(hold)
+            qdd_n = -(hold - fc * np.sign(hold)) / D[1, 1]
+            assert tau == pytest.approx(D[0, 0] * v + D[0, 1] * qdd_n + h0[0], rel=1e-12)
+    assert abs(D[1, 0] * 0.01 + h0[1]) <= fc < abs(D[1, 0] * 5.0 + h0[1])  # both branches ran
+    moving = np.array([0.0, 0.1])
+    plain = eq.ct_torque(1, q, moving, 0.0, 0.0, 1.0, 1.0, 1.0, 1e-3, pk, np.zeros(8))
+    h = cart.bias(q, moving, p) + cart.stiffness(q, p) + cart.friction(moving, p)
+    want = (D[0, 0] - D[0, 1] * D[1, 0] / D[1, 1]) * 1.0 + h[0] - D[0, 1] * h[1] / D[1, 1]
+    assert plain == pytest.approx(want, rel=1e-12)
