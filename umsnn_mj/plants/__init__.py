@@ -36,6 +36,7 @@ class Plant:
     passive_revolute: bool  # the passive joint is a hinge (its angle error may be wrapped)
     cyclic: bool  # the task repeats a motion cycle (metrics per cycle, cart travel)
     n_alpha: int  # entries of the paper's parameter vector alpha
+    headline_figure: str  # the paper's figure that shows the task best (umsnn-mj plot's file stem)
 
     @property
     def reference_cls(self) -> type:
@@ -132,6 +133,7 @@ PLANTS: dict[str, Plant] = {
         passive_revolute=True,
         cyclic=False,
         n_alpha=5,
+        headline_figure="fig03_tracking",
     ),
     "vibro-cart": Plant(
         name="vibro-cart",
@@ -146,6 +148,7 @@ PLANTS: dict[str, Plant] = {
         passive_revolute=False,
         cyclic=True,
         n_alpha=4,
+        headline_figure="fig11_cart_position",
     ),
 }
 

@@ -196,13 +196,14 @@ class Job:
 
 def known_metrics(plant: str) -> tuple[str, ...]:
     """Metric names of :func:`umsnn_mj.sim.metrics.compute_metrics` for ``plant``, errors first."""
+    from umsnn_mj.plants import get_plant
     from umsnn_mj.sim.metrics import compute_metrics
 
     n = 3
     topics = {"/state": {"t": np.arange(n) * 0.1, "q": np.zeros((n, 2))},
               "/errors": {"q_tilde": np.zeros((n, 2))}, "/control": {"tau": np.zeros(n)}}
     names = [k for k in compute_metrics(topics, plant=plant, settle_time=0.0, band=1.0, tau_alarm=1.0,
-                                        cycle=1.0 if plant == "vibro-cart" else None)
+                                        cycle=1.0 if get_plant(plant).cyclic else None)
              if k not in ("diverged", "settle_time", "band")]
     order = ("rms_", "max_", "iae_", "settling_time_", "tau_", "cart_", "t_", "n_")
     return tuple(sorted(names, key=lambda k: next(i for i, p in enumerate(order + ("",))

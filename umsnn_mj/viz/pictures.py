@@ -24,6 +24,7 @@ def make_pictures(out: str | Path = "docs/images", *, width: int = 640, height: 
     import numpy as np
 
     from umsnn_mj.log import read_log
+    from umsnn_mj.plants import get_plant
     from umsnn_mj.sim.run import resolve_config, run_to_dir
     from umsnn_mj.viz.figures import plot_logs
     from umsnn_mj.viz.video import LogScene, _overlay_lines, _Overlay, _streams
@@ -50,7 +51,7 @@ def make_pictures(out: str | Path = "docs/images", *, width: int = 640, height: 
             path = out / f"{plant}.png"
             iio.imwrite(path, frame)
             written.append(path)
-            stem = "fig03_tracking" if plant == "manipulator" else "fig11_cart_position"
+            stem = get_plant(plant).headline_figure
             figs = plot_logs([log], Path(tmp) / f"{plant}-figures", formats=("png",))
             fig = next(p for p in figs if p.stem == stem)
             shutil.copyfile(fig, out / f"{stem}.png")
