@@ -191,19 +191,24 @@ def chi(q, qd, rho, rho_dot, p: ManipulatorParams) -> np.ndarray:
 
 
 def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: ManipulatorParams,
-                            *, with_friction: bool, with_disturbance: bool) -> float:
+                            *, with_friction: bool, with_disturbance: bool,
+                            friction_eps: float = 0.0) -> float:
     """q2d_ddot from the constraint eq (51): the passive row of eq (50) along the reference,
 
         D21 q1d_ddot + D22 q2d_ddot + C21 q1d_dot + G2 [+ fv2 q2d_dot + c2 sgn(q2d_dot)] [+ tau_d2] = 0.
 
-    Scalar arithmetic (it runs once per reference sample and RK4 stage).
+    With ``friction_eps`` > 0 the Coulomb term is c2 tanh(q2d_dot / friction_eps) instead of
+    c2 sgn(q2d_dot). Scalar arithmetic (it runs once per reference sample and RK4 stage).
     """
     a2 = p.m2 * p.lc2 * p.l1
     a3 = p.I2 + p.m2 * p.lc2**2
     rest = ((a2 * math.cos(q2d) + a3) * q1d_ddot + a2 * math.sin(q2d) * q1d_dot * q1d_dot
             + p.m2 * p.lc2 * p.g_eff * math.cos(q1d + q2d))
     if with_friction:
-        rest += p.fv2 * q2d_dot + p.c2 * (q2d_dot > 0) - p.c2 * (q2d_dot < 0)
+        if friction_eps > 0:
+            rest += p.fv2 * q2d_dot + p.c2 * math.tanh(q2d_dot / friction_eps)
+        else:
+            rest += p.fv2 * q2d_dot + p.c2 * (q2d_dot > 0) - p.c2 * (q2d_dot < 0)
     if with_disturbance:
         rest += p.a2 * math.sin(p.dist_freq * t)
     return -rest / a3

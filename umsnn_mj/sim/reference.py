@@ -34,6 +34,7 @@ chunks (:class:`CartReferenceStream`).
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass
 from typing import Literal
 
@@ -66,12 +67,17 @@ def smoothstep(tau):
 
 # --- manipulator ---------------------------------------------------------------------------
 
+Q2D_FRICTIONS = ("none", "sgn", "tanh")  # index = ManipulatorReferenceConfig.friction_code
+
 @dataclass(frozen=True)
 class ManipulatorReferenceConfig:
     amplitude: float = 0.5 * np.pi  # rad: q1d = amplitude (1 + sin(omega t)) + offset ... as printed
     omega: float = 0.1  # rad/s
     ramp: float = 3.0  # s, blend from q1(0) into the printed q1d; 0 = as printed
-    q2d_friction: bool = True  # eq 51 as printed includes F_n
+    # q2d's Coulomb term in eq 51: "sgn" c2 sgn(v) as printed, "tanh" c2 tanh(v / q2d_friction_eps),
+    # "none" (the viscous fv2 v goes with it); true/false are read as sgn/none
+    q2d_friction: typing.Union[typing.Literal["sgn", "tanh", "none"], bool] = "sgn"
+    q2d_friction_eps: float = 1e-3  # rad/s, the width of "tanh" (unused otherwise)
     q2d_disturbance: bool = True  # eq 51 as printed includes tau_dn
     q2d0_offset: float = 0.0  # rad, q2d(0) = q2(0) - q2d0_offset: with q0 = (q1(0), q2d(0) + eps)
     #                          and q2d0_offset = eps the plant starts eps off the same q2d(t)
@@ -83,6 +89,20 @@ class ManipulatorReferenceConfig:
                 raise ConfigError(f"reference.{name} = {v!r}: must be a finite number >= 0")
         if not np.isfinite(self.q2d0_offset):
             raise ConfigError(f"reference.q2d0_offset = {self.q2d0_offset!r}: must be finite")
+        f = self.q2d_friction
+        if isinstance(f, (bool, np.bool_)):
+            object.__setattr__(self, "q2d_friction", "sgn" if f else "none")
+        elif f not in Q2D_FRICTIONS:
+            raise ConfigError(f"reference.q2d_friction = {f!r}: allowed {', '.join(Q2D_FRICTIONS)} "
+                              "(or true/false for sgn/none)")
+        e = self.q2d_friction_eps
+        if not (np.isfinite(e) and e > 0):
+            raise ConfigError(f"reference.q2d_friction_eps = {e!r}: must be a finite number > 0")
+
+    @property
+    def friction_code(self) -> int:
+        """0 none, 1 sgn, 2 tanh: how the compiled integrators read q2d_friction."""
+        return Q2D_FRICTIONS.index(self.q2d_friction)
 
 
 def _q1d_printed(t, c: ManipulatorReferenceConfig):
@@ -114,7 +134,8 @@ def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
     h = np.diff(t)
     m1, dm1, ddm1 = _q1d(t[:-1] + 0.5 * h, q0[0], c)  # q1d at the RK4 mid-stages
     acc = arm.passive_reference_accel
-    kw = dict(with_friction=c.q2d_friction, with_disturbance=c.q2d_disturbance)
+    kw = dict(with_friction=c.q2d_friction != "none", with_disturbance=c.q2d_disturbance,
+              friction_eps=c.q2d_friction_eps if c.q2d_friction == "tanh" else 0.0)
     q1l, dq1l, ddq1l, tl = q1.tolist(), dq1.tolist(), ddq1.tolist(), t.tolist()
     m1l, dm1l, ddm1l, hl = m1.tolist(), dm1.tolist(), ddm1.tolist(), h.tolist()
     x, v = q2d0, 0.0
@@ -320,7 +341,8 @@ REF_WIDTH = 6
 
 
 @numba.njit(cache=True, nogil=True)
-def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd, fric, dist, xv, out):
+def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist, xv,
+             out):
     """The RK4 of :func:`manipulator_reference` over len(h) steps from the state xv = [x, v]
     (updated in place): out[i] = [q2d, q2d_dot, q2d_ddot] at sample i. The operations are
     those of :func:`umsnn_mj.plants.manipulator.passive_reference_accel`, in its order."""
@@ -329,16 +351,16 @@ def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd,
         hh, tt = h[i], t[i]
         tm = tt + 0.5 * hh
         k1x = v
-        k1v = _arm_acc(q1[i], dq1[i], ddq1[i], x, v, tt, a2, a3, grav, fv2, c2, a2d, wd, fric, dist)
+        k1v = _arm_acc(q1[i], dq1[i], ddq1[i], x, v, tt, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist)
         k2x = v + 0.5 * hh * k1v
         k2v = _arm_acc(m1[i], dm1[i], ddm1[i], x + 0.5 * hh * k1x, v + 0.5 * hh * k1v, tm, a2, a3,
-                       grav, fv2, c2, a2d, wd, fric, dist)
+                       grav, fv2, c2, a2d, wd, fric, feps, dist)
         k3x = v + 0.5 * hh * k2v
         k3v = _arm_acc(m1[i], dm1[i], ddm1[i], x + 0.5 * hh * k2x, v + 0.5 * hh * k2v, tm, a2, a3,
-                       grav, fv2, c2, a2d, wd, fric, dist)
+                       grav, fv2, c2, a2d, wd, fric, feps, dist)
         k4x = v + hh * k3v
         k4v = _arm_acc(q1[i + 1], dq1[i + 1], ddq1[i + 1], x + hh * k3x, v + hh * k3v, tt + hh, a2,
-                       a3, grav, fv2, c2, a2d, wd, fric, dist)
+                       a3, grav, fv2, c2, a2d, wd, fric, feps, dist)
         out[i, 0], out[i, 1], out[i, 2] = x, v, k1v
         x = x + hh / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
         v = v + hh / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
@@ -346,11 +368,14 @@ def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd,
 
 
 @numba.njit(cache=True, nogil=True)
-def _arm_acc(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, a2, a3, grav, fv2, c2, a2d, wd, fric, dist):
+def _arm_acc(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist):
+    """fric: 0 none, 1 c2 sgn(v), 2 c2 tanh(v / feps) (with fv2 v in both)."""
     rest = ((a2 * math.cos(q2d) + a3) * q1d_ddot + a2 * math.sin(q2d) * q1d_dot * q1d_dot
             + grav * math.cos(q1d + q2d))
-    if fric:
+    if fric == 1:
         rest += fv2 * q2d_dot + c2 * (1.0 if q2d_dot > 0 else 0.0) - c2 * (1.0 if q2d_dot < 0 else 0.0)
+    elif fric == 2:
+        rest += fv2 * q2d_dot + c2 * math.tanh(q2d_dot / feps)
     if dist:
         rest += a2d * math.sin(wd * t)
     return -rest / a3
@@ -406,7 +431,8 @@ class ManipulatorReferenceStream(ReferenceStream):
         p = nominal
         # constants of passive_reference_accel, computed as it computes them
         self._k = (p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2, p.c2,
-                   p.a2, p.dist_freq, bool(c.q2d_friction), bool(c.q2d_disturbance))
+                   p.a2, p.dist_freq, c.friction_code,
+                   float(c.q2d_friction_eps), bool(c.q2d_disturbance))
         self._xv = np.array([float(q0[1]) - c.q2d0_offset, 0.0])
 
     def _rows(self, k0, n):

@@ -50,10 +50,13 @@ TAU_LIMIT = 60.0  # N m, the torque bound of issue 9 (the paper's Fig. 5 shows [
 
 @numba.njit(cache=True)
 def _accel(q1, dq1, ddq1, x, v, t, pp):
-    """passive_reference_accel with pp = (a2, a3, m2 lc2 g, fv2, c2, a2_dist, w_dist, fric, dist)."""
+    """passive_reference_accel with pp = (a2, a3, m2 lc2 g, fv2, c2, a2_dist, w_dist, fric, dist, eps);
+    fric = 0 none, 1 c2 sgn(v), 2 c2 tanh(v / eps) (ManipulatorReferenceConfig.friction_code)."""
     rest = (pp[0] * math.cos(x) + pp[1]) * ddq1 + pp[0] * math.sin(x) * dq1 * dq1 + pp[2] * math.cos(q1 + x)
-    if pp[7] > 0.5:
+    if pp[7] == 1.0:
         rest += pp[3] * v + pp[4] * (v > 0) - pp[4] * (v < 0)
+    elif pp[7] == 2.0:
+        rest += pp[3] * v + pp[4] * math.tanh(v / pp[9])
     if pp[8] > 0.5:
         rest += pp[5] * math.sin(pp[6] * t)
     return -rest / pp[1]
@@ -93,7 +96,8 @@ class ZeroDynamics:
         h = np.diff(t)
         self.mid = np.ascontiguousarray(np.column_stack(_q1d(t[:-1] + 0.5 * h, cfg.q0[0], c)))
         self.pp = np.array([p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2,
-                            p.c2, p.a2, p.dist_freq, float(c.q2d_friction), float(c.q2d_disturbance)])
+                            p.c2, p.a2, p.dist_freq, float(c.friction_code), float(c.q2d_disturbance),
+                            float(c.q2d_friction_eps)])
 
     def advance(self, k0: int, k1: int, X, V) -> None:
         _rk4(k0, k1, self.dt, X, V, self.drive, self.mid, self.pp)
