@@ -334,3 +334,90 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
                         reason="the stick-slip model sticks exactly below the limit"))
     return {"plant": "vibro-cart", "check": "cart_friction", "rows": rows, "details": details}
 
+
+
+# --- the arm's passive joint: the friction law MuJoCo applies ----------------------------------
+#
+# The elbow's Coulomb friction c2 is MJCF ``frictionloss``: a soft constraint (solref 0.02 s,
+# solimp 0.9..0.95 by default) whose force is bounded by c2 and, inside the bound, grows with the
+# velocity over a narrow band. eq 51 integrates c2 sgn(v) instead (or c2 tanh(v / eps), or none:
+# reference.q2d_friction). :func:`passive_joint_friction` reads the elbow's qfrc_constraint
+# against its velocity in three prescribed motions and fits both laws to it.
+
+ARM_FRICTION_EPS = np.logspace(-8, -1, 57)  # rad/s, the tanh widths tried (8 per decade)
+
+
+def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool, timestep: float):
+    """Step the arm with the shoulder held on ``shoulder(t)`` (a stiff PD on qfrc_applied) and
+    ``elbow_torque(t)`` applied at the elbow (plus -tau_d2 when ``dist``); returns t, v2 and the
+    elbow's constraint force (qfrc_constraint[1]) after each step."""
+    import mujoco
+
+    from umsnn_mj.plants import manipulator as arm
+
+    model = arm.load_model(p, timestep=timestep)
+    data = mujoco.MjData(model)
+    kp, kd = 1e4, 200.0  # N m/rad, N m s/rad: shoulder error ~1e-4 rad, omega dt = 0.05
+    n = int(round(duration / timestep))
+    t = np.empty(n)
+    v2 = np.empty(n)
+    f2 = np.empty(n)
+    q1, _, _ = shoulder(np.array([0.0]))
+    data.qpos[0] = q1[0]
+    mujoco.mj_forward(model, data)
+    for k in range(n):
+        tk = data.time
+        q1, dq1, _ = shoulder(np.array([tk]))
+        data.qfrc_applied[0] = kp * (q1[0] - data.qpos[0]) + kd * (dq1[0] - data.qvel[0])
+        data.qfrc_applied[1] = elbow_torque(tk) - (p.a2 * math.sin(p.dist_freq * tk) if dist else 0.0)
+        mujoco.mj_step(model, data)
+        t[k], v2[k], f2[k] = data.time, data.qvel[1], data.qfrc_constraint[1]
+    return t, v2, f2
+
+
+def fit_friction_law(v, f, c: float, eps_grid=ARM_FRICTION_EPS) -> dict:
+    """RMS of f - (-c law(v)) for law = sgn and tanh(v / eps) over ``eps_grid``; the best eps."""
+    v, f = np.asarray(v), np.asarray(f)
+    rms_sgn = float(np.sqrt(np.mean((f + c * np.sign(v)) ** 2)))
+    rms = np.array([np.sqrt(np.mean((f + c * np.tanh(v / e)) ** 2)) for e in eps_grid])
+    i = int(np.argmin(rms))
+    return {"rms_sgn": rms_sgn, "rms_none": float(np.sqrt(np.mean(f**2))), "eps_best": float(eps_grid[i]),
+            "rms_tanh_best": float(rms[i]), "rms_tanh": dict(zip(map(float, eps_grid), map(float, rms)))}
+
+
+def passive_joint_friction(*, duration: float = 40.0, timestep: float = 1e-3) -> dict:
+    """The elbow's friction torque against its velocity in MuJoCo, three motions:
+
+    * ``"reversal"``: shoulder held at 0, 0.1 sin(0.5 t) N m at the elbow (5 c2: slides, reverses);
+    * ``"sticking"``: the same at 0.015 sin(0.5 t) N m (below c2: an exact Coulomb joint stays put);
+    * ``"reference"``: the shoulder on q1d (default reference), tau_d2 at the elbow and no
+      control there: the passive row of eq 50 along q1d, i.e. what eq 51 integrates.
+
+    Per motion: the fit of sgn and tanh(v / eps) (:func:`fit_friction_law`), |v| while
+    |f| < c2 / 2 (the width of the band in which the soft constraint is not saturated), and
+    the effective slope |f| / |v| there (as an eps: c2 |v| / |f|)."""
+    from umsnn_mj.plants.manipulator import ManipulatorParams
+    from umsnn_mj.sim.reference import ManipulatorReferenceConfig, _q1d
+
+    p = ManipulatorParams()
+    hold = lambda t: (np.zeros_like(t), np.zeros_like(t), np.zeros_like(t))  # noqa: E731
+    ref_c = ManipulatorReferenceConfig()
+    motions = {
+        "reversal": dict(elbow_torque=lambda t: 0.1 * math.sin(0.5 * t), shoulder=hold, dist=False),
+        "sticking": dict(elbow_torque=lambda t: 0.015 * math.sin(0.5 * t), shoulder=hold, dist=False),
+        "reference": dict(elbow_torque=lambda t: 0.0, shoulder=lambda t: _q1d(t, 0.0, ref_c), dist=True),
+    }
+    out = {"c2": p.c2, "timestep": timestep, "duration": duration}
+    for name, kw in motions.items():
+        t, v, f = _arm_friction_run(p, duration=duration, timestep=timestep, **kw)
+        fit = fit_friction_law(v, f, p.c2)
+        band = np.abs(f) < 0.5 * p.c2
+        fit.update(
+            max_abs_f=float(np.abs(f).max()), frac_unsaturated=float(np.mean(np.abs(f) < 0.99 * p.c2)),
+            band_max_abs_v=float(np.abs(v[band]).max()) if band.any() else None,
+            eps_slope_median=float(np.median(p.c2 * np.abs(v[band]) / np.maximum(np.abs(f[band]), 1e-12)))
+            if band.any() else None,
+            max_abs_v=float(np.abs(v).max()), n_reversals=int(np.sum(np.diff(np.sign(v)) != 0)))
+        fit["samples"] = {"t": t[::10].tolist(), "v": v[::10].tolist(), "f": f[::10].tolist()}
+        out[name] = fit
+    return out

@@ -121,44 +121,162 @@ def zero_dynamics_separation(cfg: RunConfig, eps, *, duration: float, dt: float,
     return np.array(ts), np.array(seps), np.array(base)
 
 
-def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float = 1e-8,
-                      renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
-                      block: float = 100.0) -> dict:
-    """Largest Lyapunov exponent of eq 51 along the reference by Benettin's method: ``n_dirs``
-    companions at distance d0 (random directions in (q2, q2_dot), from ``seed``), each
-    renormalised to d0 every ``renorm`` s; lambda = sum log(d/d0) / time after ``t_skip``.
-    Returns lambda per companion, the mean, and the standard error over ``block``-second blocks
-    (of the companions' mean)."""
+def benettin_starts(cfg: RunConfig, starts, *, duration: float, dt: float, d0: float = 1e-8,
+                    renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
+                    block: float = 100.0, checkpoints=()) -> list[dict]:
+    """:func:`lyapunov_benettin` from several starts (q2d(0), q2d_dot(0)) of eq 51 along the
+    same drive (cfg's q1d), integrated together: every start gets ``n_dirs`` companions in the
+    same random directions (from ``seed``). ``checkpoints``: times (s) at which the running
+    estimate sum log(d/d0) / (t - t_skip) is also reported (the convergence check)."""
     rng = np.random.default_rng(seed)
     zd = ZeroDynamics(cfg, dt, duration)
     ang = rng.uniform(0, 2 * np.pi, n_dirs)
     ux, uv = np.cos(ang), np.sin(ang)
-    x = float(cfg.q0[1]) - cfg.reference.q2d0_offset
-    v = 0.0
-    X = np.concatenate(([x], x + d0 * ux))
-    V = np.concatenate(([v], v + d0 * uv))
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    ns, w = len(starts), n_dirs + 1
+    X = np.empty(ns * w)
+    V = np.empty(ns * w)
+    for i, (x, v) in enumerate(starts):
+        X[i * w], V[i * w] = x, v
+        X[i * w + 1:(i + 1) * w], V[i * w + 1:(i + 1) * w] = x + d0 * ux, v + d0 * uv
+    base = np.arange(ns) * w
+    comp = (base[:, None] + 1 + np.arange(n_dirs)[None, :]).ravel()
+    owner = np.repeat(base, n_dirs)
     m = int(round(renorm / dt))
     logs, times = [], []
     for k in range(0, zd.n - m + 1, m):
         zd.advance(k, k + m, X, V)
-        dx, dv = X[1:] - X[0], V[1:] - V[0]
+        dx, dv = X[comp] - X[owner], V[comp] - V[owner]
         d = np.hypot(dx, dv)
-        logs.append(np.log(d / d0))
+        logs.append(np.log(d / d0).reshape(ns, n_dirs))
         times.append((k + m) * dt)
-        X[1:] = X[0] + d0 * dx / d
-        V[1:] = V[0] + d0 * dv / d
-    logs, times = np.array(logs), np.array(times)
+        X[comp] = X[owner] + d0 * dx / d
+        V[comp] = V[owner] + d0 * dv / d
+    logs, times = np.array(logs), np.array(times)  # (n_renorm, ns, n_dirs)
     keep = times > t_skip
     L, T = logs[keep], keep.sum() * renorm
-    lam = L.sum(axis=0) / T
     per_block = int(round(block / renorm))
     nb = len(L) // per_block
-    blocks = L[: nb * per_block].mean(axis=1).reshape(nb, per_block).sum(axis=1) / block
-    return {"lambda_per_direction": lam.tolist(), "lambda": float(lam.mean()),
-            "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
-            "n_blocks": int(nb), "block_s": block, "duration": duration, "dt": dt, "d0": d0,
-            "renorm": renorm, "t_skip": t_skip, "log_growth_per_s": (L.mean(axis=1) / renorm).tolist(),
-            "times": times[keep].tolist()}
+    tk = times[keep]
+    out = []
+    for i in range(ns):
+        Li = L[:, i, :]
+        lam = Li.sum(axis=0) / T
+        blocks = Li[: nb * per_block].mean(axis=1).reshape(nb, per_block).sum(axis=1) / block
+        run = {float(c): float(Li[tk <= c].mean(axis=1).sum() / ((tk <= c).sum() * renorm))
+               for c in checkpoints if (tk <= c).any()}
+        out.append({"lambda_per_direction": lam.tolist(), "lambda": float(lam.mean()),
+                    "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
+                    "n_blocks": int(nb), "block_s": block, "duration": duration, "dt": dt, "d0": d0,
+                    "renorm": renorm, "t_skip": t_skip, "lambda_at": run,
+                    "start": [float(starts[i, 0]), float(starts[i, 1])],
+                    "log_growth_per_s": (Li.mean(axis=1) / renorm).tolist(), "times": tk.tolist()})
+    return out
+
+
+def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float = 1e-8,
+                      renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
+                      block: float = 100.0, q2d_dot0: float = 0.0) -> dict:
+    """Largest Lyapunov exponent of eq 51 along the reference by Benettin's method: ``n_dirs``
+    companions at distance d0 (random directions in (q2, q2_dot), from ``seed``), each
+    renormalised to d0 every ``renorm`` s; lambda = sum log(d/d0) / time after ``t_skip``.
+    From q2d(0) = q2(0) - reference.q2d0_offset and ``q2d_dot0``. Returns lambda per companion,
+    the mean, and the standard error over ``block``-second blocks (of the companions' mean).
+
+    The exponent is a property of one solution of eq 51, i.e. of its start and of the drive's
+    start (reference.ramp): :func:`ablation` reports its spread over starts."""
+    x = float(cfg.q0[1]) - cfg.reference.q2d0_offset
+    return benettin_starts(cfg, [(x, q2d_dot0)], duration=duration, dt=dt, d0=d0, renorm=renorm,
+                           n_dirs=n_dirs, seed=seed, t_skip=t_skip, block=block)[0]
+
+
+# --- the ablation of eq 51 as a distribution over starts ---------------------------------------
+
+# The variants of eq 51 (overrides of the default preset): its Coulomb term as printed (sgn),
+# smoothed (tanh, several widths; 2e-5 rad/s is the width that fits MuJoCo's elbow friction along
+# the reference, crosscheck.friction.passive_joint_friction), none, and without the disturbance.
+ABLATION_VARIANTS = {
+    "sgn (as printed)": [],
+    "none": ["reference.q2d_friction=none"],
+    **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
+       for e in (1e-2, 1e-3, 1e-4, 2e-5, 1e-5, 1e-6)},
+    "sgn, no disturbance": ["reference.q2d_disturbance=false"],
+    "none, no disturbance": ["reference.q2d_friction=none", "reference.q2d_disturbance=false"],
+    "tanh 0.001, no disturbance": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=0.001",
+                                   "reference.q2d_disturbance=false"],
+}
+# The starts: the drive's ramp (s) and (q2d(0), q2d_dot(0)); q1(0) = 0.09 rad (the default q0).
+ABLATION_RAMPS = (0.0, 3.0, 10.0)
+ABLATION_Q2D0 = (-0.09, 0.5, 1.0, 2.0)
+ABLATION_Q2DDOT0 = (0.0, 0.5)
+POSITIVE = 0.005  # 1/s: "positive" beyond the estimator's floor, ln(T)/T = 0.0023 at T = 3600 s
+
+
+def _fmt_se(se) -> str:
+    return "-" if se is None else f"{se:.4f}"
+
+
+def rk4_stable_eps(cfg: RunConfig, dt: float) -> float:
+    """The smallest tanh width RK4 integrates stably at dt: the friction's stiffness
+    c2 / (a3 eps) times dt must stay below RK4's real-axis limit 2.785."""
+    p = cfg.params
+    return p.c2 * dt / (2.785 * (p.I2 + p.m2 * p.lc2**2))
+
+
+def ablation(*, duration: float = 1800.0, dt: float = 1e-3, n_dirs: int = 2, variants=None,
+             ramps=ABLATION_RAMPS, q2d0=ABLATION_Q2D0, q2ddot0=ABLATION_Q2DDOT0, checkpoints=None,
+             long_duration: float = 3600.0) -> dict:
+    """The largest exponent of every eq 51 variant from every start (ramp x q2d(0) x q2d_dot(0)),
+    ``n_dirs`` companions over ``duration``, and per variant its spread: median, quartiles, min,
+    max, the fraction > :data:`POSITIVE`. Convergence: each start's estimate at duration / 2
+    beside the final one. Beside them, the estimate of the ``zero`` command (8 directions over
+    ``long_duration``) from the default start (ramp 3 s, q2d(0) = -0.09, at rest) and from the
+    same with ramp 0 (0 skips them)."""
+    from umsnn_mj.sim.presets import get_preset
+
+    variants = ABLATION_VARIANTS if variants is None else variants
+    half = duration / 2
+    checkpoints = (half,) if checkpoints is None else checkpoints
+    starts = [(x, v) for x in q2d0 for v in q2ddot0]
+    out = {"duration": duration, "dt": dt, "n_dirs": n_dirs, "ramps": list(ramps), "q2d0": list(q2d0),
+           "q2ddot0": list(q2ddot0), "positive": POSITIVE, "checkpoint": half, "variants": {}}
+    for name, ov in variants.items():
+        rows = []
+        for ramp in ramps:
+            cfg = apply_overrides(get_preset("manipulator", "default"), [*ov, f"reference.ramp={ramp!r}"])
+            for (x, v), b in zip(starts, benettin_starts(cfg, starts, duration=duration, dt=dt,
+                                                          n_dirs=n_dirs, checkpoints=checkpoints)):
+                rows.append({"ramp": ramp, "q2d0": x, "q2ddot0": v, "lambda": b["lambda"],
+                             "stderr": b["stderr_blocks"], "lambda_half": b["lambda_at"].get(half)})
+        lam = np.array([r["lambda"] for r in rows])
+        conv = np.array([abs(r["lambda"] - r["lambda_half"]) for r in rows if r["lambda_half"] is not None])
+
+        def pick(ramp):
+            return next(r for r in rows if r["ramp"] == ramp and r["q2d0"] == -0.09 and r["q2ddot0"] == 0.0)
+
+        cfg = apply_overrides(get_preset("manipulator", "default"), ov)
+        c = cfg.reference
+        longs = {}
+        for lab, ramp in (("default_start", 3.0), ("ramp0_start", 0.0)) if long_duration > 0 else ():
+            b = lyapunov_benettin(apply_overrides(cfg, [f"reference.ramp={ramp!r}"]), duration=long_duration, dt=dt)
+            longs[lab] = {"lambda": b["lambda"], "stderr": b["stderr_blocks"], "duration": long_duration,
+                          "n_dirs": len(b["lambda_per_direction"]), "ramp": ramp}
+        out["variants"][name] = {
+            "overrides": ov, "rows": rows, "median": float(np.median(lam)),
+            "q25": float(np.quantile(lam, 0.25)), "q75": float(np.quantile(lam, 0.75)),
+            "min": float(lam.min()), "max": float(lam.max()), "frac_positive": float(np.mean(lam > POSITIVE)),
+            "n": int(lam.size), "median_abs_change_from_half": float(np.median(conv)) if conv.size else None,
+            "default_start_short": pick(3.0) if 3.0 in ramps and -0.09 in q2d0 else None,
+            **longs,
+            "rk4_unstable": bool(c.q2d_friction == "tanh" and c.q2d_friction_eps < rk4_stable_eps(cfg, dt)),
+        }
+        v = out["variants"][name]
+        print(f"{name}: median {v['median']:+.4f} IQR [{v['q25']:+.4f}, {v['q75']:+.4f}] "
+              f"range [{v['min']:+.4f}, {v['max']:+.4f}] frac>{POSITIVE:g} {v['frac_positive']:.2f} "
+              f"(n = {v['n']}; median |lambda(T) - lambda(T/2)| {v['median_abs_change_from_half']:.4f})"
+              + "".join(f"; {k} {d['lambda']:+.4f} +- {_fmt_se(d['stderr'])}" for k, d in longs.items()),
+              flush=True)
+    return out
 
 
 def fit_growth(t, d, *, t_lo: float, d_hi: float, d_lo: float = 0.0):
@@ -366,7 +484,7 @@ def run_case(case: dict) -> dict:
     cfg = perturbed(apply_overrides(get_preset(case["plant"], case["preset"]), case["overrides"]),
                     case["eps"], case.get("where", "reference"))
     t0 = time.perf_counter()
-    r = simulate(cfg, keep=True)
+    r = simulate(cfg, keep=case.get("keep", True))  # an int n keeps every n-th step (thinned)
     red = reduce_rollout(r, every=case.get("every", 1.0), settle=case.get("settle", 10.0))
     red["summary"]["wall_s"] = time.perf_counter() - t0
     red["case"] = case
@@ -432,8 +550,8 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "robust", "cart",
-                                       "steer", "mechanism", "figure"))
+    ap.add_argument("what", choices=("zero", "ablation", "friction", "matched", "departure", "torque",
+                                       "candidates", "robust", "cart", "steer", "mechanism", "figure"))
     ap.add_argument("--candidate", default="tau_n_max40+wrap", choices=sorted(CANDIDATES),
                     help="for 'robust': a CANDIDATES name (default: the default preset's)")
     ap.add_argument("--out", required=True, type=Path)
@@ -479,6 +597,31 @@ def main(argv=None) -> int:
             var[name] = {"lambda": b["lambda"], "stderr_blocks": b["stderr_blocks"]}
             print(f"{name}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s", flush=True)
         (a.out / "benettin_variants.json").write_text(json.dumps(var, indent=1))
+        return 0
+    if a.what == "ablation":  # eq 51's variants over many starts
+        res = ablation(duration=a.duration or 1800.0)
+        (a.out / "ablation.json").write_text(json.dumps(res, indent=1))
+        return 0
+    if a.what == "friction":  # the law MuJoCo's frictionloss applies on the elbow
+        from umsnn_mj.crosscheck.friction import passive_joint_friction
+
+        r = passive_joint_friction()
+        (a.out / "passive_friction.json").write_text(json.dumps(r, indent=1))
+        for k in ("reversal", "sticking", "reference"):
+            d = r[k]
+            print(f"{k}: rms(f + c2 sgn v) = {d['rms_sgn']:.2e}, best tanh eps = {d['eps_best']:.2g} rad/s "
+                  f"(rms {d['rms_tanh_best']:.2e}), slope in |f| < c2/2 as eps: {d['eps_slope_median']:.2g} rad/s",
+                  flush=True)
+        return 0
+    if a.what == "matched":  # the hour with q2d's friction as printed and as MuJoCo applies it
+        dur = a.duration or 3600.0
+        eps_f = matched_friction_eps(a.out)
+        laws = {"sgn": ["reference.q2d_friction=sgn"],
+                f"tanh{eps_f:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={eps_f!r}"]}
+        cases = [dict(name=f"matched_{law}_{lab}", plant="manipulator", preset="default",
+                      overrides=[f"sim.duration={dur}", *ov, *a.overrides], eps=e, where=where, keep=100)
+                 for law, ov in laws.items() for lab, e, where in MATCHED_STARTS]
+        run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "departure":  # |q2 - q2d| for eps 1e-9..1e-3, two time steps, both placements
         dur = a.duration or 600.0
@@ -536,6 +679,22 @@ def main(argv=None) -> int:
     make_figures(a.out)
     print(write_tables(a.out))
     return 0
+
+
+# The starts of the "matched" hour runs (label, eps, where): on q2d, and the plant 1e-5 either side.
+MATCHED_STARTS = [("eps0", 0.0, "reference"), ("plant_p1e-5", 1e-5, "plant"), ("plant_m1e-5", -1e-5, "plant")]
+
+
+def matched_friction_eps(out: Path) -> float:
+    """The tanh width that fits MuJoCo's elbow friction along the reference (the "reference"
+    motion of :func:`~umsnn_mj.crosscheck.friction.passive_joint_friction`), to one digit;
+    measured once and kept in ``out``/passive_friction.json."""
+    f = Path(out) / "passive_friction.json"
+    if not f.exists():
+        from umsnn_mj.crosscheck.friction import passive_joint_friction
+
+        f.write_text(json.dumps(passive_joint_friction(), indent=1))
+    return float(f"{json.loads(f.read_text())['reference']['eps_best']:.1g}")
 
 
 # The printed law: the default preset with its two long-horizon switches off.
