@@ -1,4 +1,5 @@
-"""The cart reference: theta_d's shape and start, x_d per cycle, config validation, chunks."""
+"""The references: the cart's theta_d shape and start, x_d per cycle; the arm's q2d friction laws;
+config validation; chunks."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from umsnn_mj.plants.vibro_cart import VibroCartParams, drive_force, normal_forc
 from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.reference import (CartReferenceConfig, CartXd, cart_reference,
-                                    theta_reference)
+                                    manipulator_reference, reference_stream, theta_reference)
 
 P = VibroCartParams(a2=0.0)
 TH0 = np.pi / 3
@@ -119,4 +120,59 @@ def test_stream_in_chunks_equals_one_call(extra):
 def test_bad_reference_values_name_the_key(bad, needle):
     with pytest.raises(ConfigError) as e:
         apply_overrides(get_preset("vibro-cart"), [bad])
+    assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+# --- the arm: q2d's friction law in eq 51 -------------------------------------------------------
+
+ARM_FRICTIONS = [
+    [], ["reference.q2d_friction=none"],
+    ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=2e-5"],
+    ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=0.01", "reference.q2d_disturbance=false"],
+]
+
+
+@pytest.mark.parametrize("ov", ARM_FRICTIONS, ids=["sgn", "none", "tanh2e-5", "tanh1e-2-nodist"])
+def test_arm_stream_in_chunks_equals_the_plain_integrator(ov):
+    """Every friction law: the compiled stream, in uneven chunks, equals manipulator_reference bit for bit."""
+    cfg = apply_overrides(get_preset("manipulator"), ov + ["sim.duration=5"])
+    s = reference_stream(cfg)
+    n = int(round(5.0 / s.dt))
+    rows = np.concatenate([s.next(k) for k in (1, 999, 2500, n - 3500)])
+    whole = manipulator_reference(np.arange(n) * s.dt, cfg.q0, cfg.reference, cfg.params)
+    np.testing.assert_array_equal(rows[:, [0, 1]], whole.q_d)
+    np.testing.assert_array_equal(rows[:, [2, 3]], whole.qdot_d)
+    np.testing.assert_array_equal(rows[:, [4, 5]], whole.qddot_d)
+
+
+def test_arm_friction_laws_differ_as_they_should():
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=5"])
+    t = np.arange(5001) * 1e-3
+
+    def q2d(*ov):
+        c = apply_overrides(cfg, list(ov))
+        return manipulator_reference(t, c.q0, c.reference, c.params).q_d[:, 1]
+
+    sgn = q2d()
+    assert cfg.reference.q2d_friction == "sgn"  # the default: eq 51 as printed
+    np.testing.assert_array_equal(q2d("reference.q2d_friction=true"), sgn)  # the old boolean spelling
+    np.testing.assert_array_equal(q2d("reference.q2d_friction=false"), q2d("reference.q2d_friction=none"))
+    np.testing.assert_array_equal(q2d("params.c2=0"), q2d("reference.q2d_friction=none"))  # fv2 = 0
+    wide = q2d("reference.q2d_friction=tanh", "reference.q2d_friction_eps=1e4")
+    # tanh(v / 1e4) ~ v / 1e4: |c2 tanh| < 4.4e-6 N m (|v| < 2.2 rad/s), 3.2e-6 rad/s^2 over a3,
+    # which moves q2d by at most 3.2e-6 * 5^2 / 2 = 4e-5 rad in 5 s (measured 3.3e-5)
+    assert np.abs(wide - q2d("reference.q2d_friction=none")).max() < 1e-4
+    narrow = q2d("reference.q2d_friction=tanh", "reference.q2d_friction_eps=2e-5")
+    # a narrow tanh is sgn but for the instants near v = 0: close over 5 s, not equal
+    assert 0 < np.abs(narrow - sgn).max() < 1e-3
+
+
+@pytest.mark.parametrize("bad,needle", [
+    ("reference.q2d_friction=coulomb", "allowed sgn, tanh, none"),
+    ("reference.q2d_friction_eps=0", "q2d_friction_eps = 0.0: must be a finite number > 0"),
+    ("reference.q2d_friction_eps=nan", "q2d_friction_eps = nan"),
+])
+def test_bad_arm_friction_values_name_the_key(bad, needle):
+    with pytest.raises(ConfigError) as e:
+        apply_overrides(get_preset("manipulator"), [bad])
     assert needle in str(e.value) and "\n" not in str(e.value)

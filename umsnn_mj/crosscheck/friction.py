@@ -400,7 +400,10 @@ def passive_joint_friction(*, duration: float = 40.0, timestep: float = 1e-3) ->
     from umsnn_mj.sim.reference import ManipulatorReferenceConfig, _q1d
 
     p = ManipulatorParams()
-    hold = lambda t: (np.zeros_like(t), np.zeros_like(t), np.zeros_like(t))  # noqa: E731
+
+    def hold(t):
+        return np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)
+
     ref_c = ManipulatorReferenceConfig()
     motions = {
         "reversal": dict(elbow_torque=lambda t: 0.1 * math.sin(0.5 * t), shoulder=hold, dist=False),

@@ -11,7 +11,18 @@ one key moves it and a sweep spec can grid over it. Three measurements:
   and from q2d(0) + eps: |q2d(eps) - q2d(0)| against t, the tangent growth along the reference;
 * :func:`lyapunov_benettin`: the same equation, the separation renormalised to d0 every
   ``renorm`` seconds (Benettin's method): the largest Lyapunov exponent along the reference as
-  the mean log growth per second, with the standard error over blocks;
+  the mean log growth per second, with the standard error over blocks. It is the exponent of one
+  solution: it depends on q2d(0), q2d_dot(0) and the drive's start (reference.ramp) as well as
+  on eq 51's terms, and on how its Coulomb term is written (reference.q2d_friction: sgn as
+  printed, tanh of a width, none);
+* :func:`ablation`: that exponent for every variant of eq 51 (:data:`ABLATION_VARIANTS`) from
+  many starts, as a spread (median, quartiles, range, share above the estimator's floor), with
+  the estimate at half the horizon as a convergence check; the estimator itself is pinned on
+  rest points of known exponent (tests/test_lyapunov.py);
+* ``friction`` / ``matched``: the friction law MuJoCo's elbow applies
+  (:func:`umsnn_mj.crosscheck.friction.passive_joint_friction`: a soft constraint, c2 tanh(v /
+  eps) with eps of 2e-5 rad/s along the reference fits it, sgn less well), and the hour of the
+  default arm with q2d's friction as printed and as fitted;
 * :func:`run_case` / :func:`run_cases`: the closed loop in MuJoCo (the runner's fast path),
   reduced to one row per second (max |q2 - q2d|, max |tau|, ...) and a few scalars, among them
   the first t with |tau| > 60 N m.
@@ -19,7 +30,7 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 * :func:`mechanism`: the eta 2-cycle and the sampled loop's gain limit behind the blow-up;
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
-``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
+``python -m umsnn_mj.studies.lyapunov {zero,ablation,friction,matched,departure,torque,candidates,cart,steer,mechanism,figure} --out DIR``
 writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
 measured: README, "Long horizons"). ``candidates`` and ``robust`` start every candidate from the
 printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
@@ -197,11 +208,11 @@ def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float =
 # the reference, crosscheck.friction.passive_joint_friction), none, and without the disturbance.
 ABLATION_VARIANTS = {
     "sgn (as printed)": [],
-    "none": ["reference.q2d_friction=none"],
+    "no friction": ["reference.q2d_friction=none"],
     **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
        for e in (1e-2, 1e-3, 1e-4, 2e-5, 1e-5, 1e-6)},
     "sgn, no disturbance": ["reference.q2d_disturbance=false"],
-    "none, no disturbance": ["reference.q2d_friction=none", "reference.q2d_disturbance=false"],
+    "no friction, no disturbance": ["reference.q2d_friction=none", "reference.q2d_disturbance=false"],
     "tanh 0.001, no disturbance": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=0.001",
                                    "reference.q2d_disturbance=false"],
 }
@@ -209,7 +220,12 @@ ABLATION_VARIANTS = {
 ABLATION_RAMPS = (0.0, 3.0, 10.0)
 ABLATION_Q2D0 = (-0.09, 0.5, 1.0, 2.0)
 ABLATION_Q2DDOT0 = (0.0, 0.5)
-POSITIVE = 0.005  # 1/s: "positive" beyond the estimator's floor, ln(T)/T = 0.0023 at T = 3600 s
+
+
+def positive_floor(duration: float) -> float:
+    """1/s: an exponent counts as positive above 1.5 ln(T) / T, the estimator's floor over T
+    (a tangent growing only linearly in t, as in the neutral case, gives about ln(T) / T)."""
+    return 1.5 * math.log(duration) / duration
 
 
 def _fmt_se(se) -> str:
@@ -223,23 +239,27 @@ def rk4_stable_eps(cfg: RunConfig, dt: float) -> float:
     return p.c2 * dt / (2.785 * (p.I2 + p.m2 * p.lc2**2))
 
 
-def ablation(*, duration: float = 1800.0, dt: float = 1e-3, n_dirs: int = 2, variants=None,
+def ablation(*, duration: float = 1000.0, dt: float = 1e-3, n_dirs: int = 1, variants=None,
              ramps=ABLATION_RAMPS, q2d0=ABLATION_Q2D0, q2ddot0=ABLATION_Q2DDOT0, checkpoints=None,
-             long_duration: float = 3600.0) -> dict:
+             long_duration: float = 3600.0, long_dirs: int = 1) -> dict:
     """The largest exponent of every eq 51 variant from every start (ramp x q2d(0) x q2d_dot(0)),
     ``n_dirs`` companions over ``duration``, and per variant its spread: median, quartiles, min,
-    max, the fraction > :data:`POSITIVE`. Convergence: each start's estimate at duration / 2
-    beside the final one. Beside them, the estimate of the ``zero`` command (8 directions over
-    ``long_duration``) from the default start (ramp 3 s, q2d(0) = -0.09, at rest) and from the
-    same with ramp 0 (0 skips them)."""
+    max, the fraction above :func:`positive_floor`. Convergence: each start's estimate at
+    duration / 2 beside the final one. Beside them, Benettin over ``long_duration`` with
+    ``long_dirs`` directions (the ``zero`` command's estimate, which uses 8) from the default
+    start (ramp 3 s, q2d(0) = -0.09, at rest) and from the same with ramp 0 (0 skips them).
+    Cost: (starts x (n_dirs + 1) x duration + 2 x (long_dirs + 1) x long_duration) trajectory-
+    seconds per variant, about 3e-4 s of one core each."""
     from umsnn_mj.sim.presets import get_preset
 
     variants = ABLATION_VARIANTS if variants is None else variants
     half = duration / 2
     checkpoints = (half,) if checkpoints is None else checkpoints
     starts = [(x, v) for x in q2d0 for v in q2ddot0]
+    positive = positive_floor(duration)
     out = {"duration": duration, "dt": dt, "n_dirs": n_dirs, "ramps": list(ramps), "q2d0": list(q2d0),
-           "q2ddot0": list(q2ddot0), "positive": POSITIVE, "checkpoint": half, "variants": {}}
+           "q2ddot0": list(q2ddot0), "positive": positive, "checkpoint": half, "long_dirs": long_dirs,
+           "variants": {}}
     for name, ov in variants.items():
         rows = []
         for ramp in ramps:
@@ -251,20 +271,21 @@ def ablation(*, duration: float = 1800.0, dt: float = 1e-3, n_dirs: int = 2, var
         lam = np.array([r["lambda"] for r in rows])
         conv = np.array([abs(r["lambda"] - r["lambda_half"]) for r in rows if r["lambda_half"] is not None])
 
-        def pick(ramp):
+        def pick(ramp, rows=rows):
             return next(r for r in rows if r["ramp"] == ramp and r["q2d0"] == -0.09 and r["q2ddot0"] == 0.0)
 
         cfg = apply_overrides(get_preset("manipulator", "default"), ov)
         c = cfg.reference
         longs = {}
         for lab, ramp in (("default_start", 3.0), ("ramp0_start", 0.0)) if long_duration > 0 else ():
-            b = lyapunov_benettin(apply_overrides(cfg, [f"reference.ramp={ramp!r}"]), duration=long_duration, dt=dt)
+            b = lyapunov_benettin(apply_overrides(cfg, [f"reference.ramp={ramp!r}"]), duration=long_duration,
+                                  dt=dt, n_dirs=long_dirs)
             longs[lab] = {"lambda": b["lambda"], "stderr": b["stderr_blocks"], "duration": long_duration,
                           "n_dirs": len(b["lambda_per_direction"]), "ramp": ramp}
         out["variants"][name] = {
             "overrides": ov, "rows": rows, "median": float(np.median(lam)),
             "q25": float(np.quantile(lam, 0.25)), "q75": float(np.quantile(lam, 0.75)),
-            "min": float(lam.min()), "max": float(lam.max()), "frac_positive": float(np.mean(lam > POSITIVE)),
+            "min": float(lam.min()), "max": float(lam.max()), "frac_positive": float(np.mean(lam > positive)),
             "n": int(lam.size), "median_abs_change_from_half": float(np.median(conv)) if conv.size else None,
             "default_start_short": pick(3.0) if 3.0 in ramps and -0.09 in q2d0 else None,
             **longs,
@@ -272,7 +293,7 @@ def ablation(*, duration: float = 1800.0, dt: float = 1e-3, n_dirs: int = 2, var
         }
         v = out["variants"][name]
         print(f"{name}: median {v['median']:+.4f} IQR [{v['q25']:+.4f}, {v['q75']:+.4f}] "
-              f"range [{v['min']:+.4f}, {v['max']:+.4f}] frac>{POSITIVE:g} {v['frac_positive']:.2f} "
+              f"range [{v['min']:+.4f}, {v['max']:+.4f}] frac>{positive:.4f} {v['frac_positive']:.2f} "
               f"(n = {v['n']}; median |lambda(T) - lambda(T/2)| {v['median_abs_change_from_half']:.4f})"
               + "".join(f"; {k} {d['lambda']:+.4f} +- {_fmt_se(d['stderr'])}" for k, d in longs.items()),
               flush=True)
@@ -578,8 +599,9 @@ def main(argv=None) -> int:
                   f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
                   flush=True)
         (a.out / "benettin.json").write_text(json.dumps(res, indent=1))
-        # sensitivity of the estimate (1 ms): d0, renormalisation interval, the terms of eq 51, and
-        # a neutral linear case (q1d constant, no friction) that shows the estimator's floor
+        # sensitivity of the estimate (1 ms, the default start only): d0, renormalisation interval,
+        # the terms of eq 51 (their spread over starts: the "ablation" command), and a neutral
+        # linear case (q1d constant, no friction) that shows the estimator's floor
         base = get_preset("manipulator", "default")
         variants = {
             "d0=1e-6": (base, dict(d0=1e-6)), "renorm=10 s": (base, dict(renorm=10.0)),
@@ -599,7 +621,7 @@ def main(argv=None) -> int:
         (a.out / "benettin_variants.json").write_text(json.dumps(var, indent=1))
         return 0
     if a.what == "ablation":  # eq 51's variants over many starts
-        res = ablation(duration=a.duration or 1800.0)
+        res = ablation(duration=a.duration or 1000.0)
         (a.out / "ablation.json").write_text(json.dumps(res, indent=1))
         return 0
     if a.what == "friction":  # the law MuJoCo's frictionloss applies on the elbow

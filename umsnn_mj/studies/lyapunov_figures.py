@@ -379,6 +379,7 @@ def write_tables(out: Path) -> Path:
              torque_table(out), "\n## Candidates\n", candidate_table(out),
              "\n## Robustness of chosen candidates\n", robust_table(out),
              "\n## q2 over the hour\n", hour_q2_table(out), "\n", plant_separation_table(out),
+             "\n## q2d's friction as printed and as MuJoCo applies it\n", matched_table(out),
              "\n## Cart\n", cart_table(out)]
     path = out / "TABLES.md"
     path.write_text("\n".join(parts) + "\n")
@@ -488,4 +489,45 @@ def hour_q2_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
         lines.append(f"| {d['case']['eps']:.0e} | {np.abs(s['q2'] - b['q2']).max():.3g} | "
                      f"{np.abs(s['q2d'] - b['q2d']).max():.3g} | {s['q2'][-1]:.1f} | {s['q2d'][-1]:.1f} | "
                      f"{np.median(w[late]):.2g} | {w[late].max():.2g} | {np.mean(w[late] < 0.01):.2f} |")
+    return "\n".join(lines)
+
+
+def matched_table(out: Path) -> str:
+    """The hour of the default arm with q2d's friction as printed (sgn) and as MuJoCo's elbow
+    applies it (tanh of the fitted width): per law and start, the first t at which |q2 - q2d|
+    (max per second, raw) exceeds 0.05 and 1 rad, its value at a few times, and the wrapped
+    error over the last 1000 s; then how far the two q2d(t) (and the two plants' q2) are apart."""
+    cs = sorted((load_case(f) for f in glob.glob(str(out / "matched_*.json"))), key=lambda d: d["case"]["name"])
+    if not cs:
+        return ""
+    lines = ["default preset, 1 h; q2d's Coulomb term per reference.q2d_friction (tanh: the width fitted "
+             "to MuJoCo's elbow along the reference, `friction` command)\n",
+             "| run | first t, abs(q2 - q2d) > 0.05 rad | > 1 rad | " + " | ".join(f"{t} s" for t in HOUR_TIMES)
+             + " | wrapped, t > 2600 s: median | fraction < 0.01 rad |", "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 2)]
+
+    def first(t, x, lim):
+        i = np.nonzero(x > lim)[0]
+        return f"{t[i[0]]:.0f} s" if len(i) else "never"
+
+    for d in cs:
+        s = d["series"]
+        t, e = s["t"], s["q2err"]
+        w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
+        late = t > (2600.0 if t[-1] > 2600.0 else 0.72 * t[-1])
+        cells = [_fmt(e[np.searchsorted(t, t_)]) if t_ <= t[-1] else "-" for t_ in HOUR_TIMES]
+        lines.append(f"| {d['case']['name'].removeprefix('matched_')} | {first(t, e, 0.05)} | {first(t, e, 1.0)} | "
+                     + " | ".join(cells) + f" | {np.median(w[late]):.2g} | {np.mean(w[late] < 0.01):.2f} |")
+    by = {d["case"]["name"]: d["series"] for d in cs}
+    pairs = [(n, n.replace("matched_sgn_", "matched_tanh", 1)) for n in by if n.startswith("matched_sgn_")]
+    for a, _ in pairs:
+        b = next((m for m in by if m.startswith("matched_tanh") and m.endswith(a.removeprefix("matched_sgn"))), None)
+        if b is None:
+            continue
+        n = min(len(by[a]["t"]), len(by[b]["t"]))
+        dq2d = np.abs(by[a]["q2d"][:n] - by[b]["q2d"][:n])
+        dq2 = np.abs(by[a]["q2"][:n] - by[b]["q2"][:n])
+        t = by[a]["t"][:n]
+        lines.append(f"\n{a.removeprefix('matched_sgn_')}: sgn against tanh, max abs(q2d_sgn - q2d_tanh) "
+                     f"{dq2d[t <= 100].max():.2g} rad up to 100 s, {dq2d.max():.3g} over the hour; "
+                     f"the plants' q2: {dq2[t <= 100].max():.2g} / {dq2.max():.3g} rad")
     return "\n".join(lines)

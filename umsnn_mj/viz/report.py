@@ -287,7 +287,74 @@ def _extras(root: Path, quick: bool) -> dict:
     out["lyapunov"] = {"exponent": ly["lambda"], "stderr": ly["stderr_blocks"], "duration": duration}
     out["lyapunov_figure"] = _lyapunov_figure(ly, root / "figures" / "lyapunov.png")
     out["figures"].append(out["lyapunov_figure"])
+    out["ablation"] = _ablation(root, quick)
     return out
+
+
+# The ablation of eq 51 the report shows: lyapunov.ablation's defaults (every variant, 24 starts
+# over 1000 s, and the default start and ramp 0 over 3600 s); quick mode a small grid over 60 s.
+ABLATION_QUICK = dict(duration=60.0, long_duration=60.0, ramps=(0.0, 3.0), q2d0=(-0.09, 1.0), q2ddot0=(0.0,))
+
+
+def _ablation(root: Path, quick: bool) -> dict:
+    """lyapunov.ablation (computed by the study, or reused from ``root``/ablation.json when that
+    was computed with the same settings)."""
+    from umsnn_mj.studies import lyapunov
+
+    kw = ABLATION_QUICK if quick else {}
+    f = root / "ablation.json"
+    if f.exists():
+        old = json.loads(f.read_text())
+        if old.get("settings") == json.loads(json.dumps(kw)) and set(old["variants"]) == set(lyapunov.ABLATION_VARIANTS):
+            return old
+    res = lyapunov.ablation(**kw)
+    res["settings"] = json.loads(json.dumps(kw))
+    tmp = root / "ablation.json.tmp"
+    tmp.write_text(json.dumps(res, indent=1))
+    os.replace(tmp, f)
+    return res
+
+
+def ablation_lines(ab: dict) -> list[str]:
+    """The ablation table of eq 51 (every variant side by side) and what it measures."""
+    def lam(d):
+        if not d:
+            return "-"
+        se = d.get("stderr")
+        return f"{d['lambda']:+.4f}" + ("" if se is None else f" +- {se:.4f}")
+
+    v0 = next(iter(ab["variants"].values()))
+    longs = v0.get("default_start")
+    head = (f"| eq 51 variant | default start, {longs['duration']:g} s | same, reference.ramp = 0 | "
+            if longs else "| eq 51 variant | ")
+    lines = ["", f"**The exponent of eq 51, by variant and start** (largest Lyapunov exponent, 1/s; "
+             "`python -m umsnn_mj.studies.lyapunov ablation`). The default start is the default "
+             "preset's: reference.ramp = 3 s, q2d(0) = -0.09 rad, at rest, Benettin over the "
+             f"stated horizon with {ab.get('long_dirs', 1)} direction(s) (+- the standard error over "
+             "100 s blocks). The "
+             f"spread is over {v0['n']} starts: ramp in {', '.join(f'{r:g}' for r in ab['ramps'])} s, "
+             f"q2d(0) in {', '.join(f'{x:g}' for x in ab['q2d0'])} rad, q2d_dot(0) in "
+             f"{', '.join(f'{x:g}' for x in ab['q2ddot0'])} rad/s, each over {ab['duration']:g} s with "
+             f"{ab['n_dirs']} direction(s); '> floor' is the share above {ab['positive']:.4f} 1/s "
+             "(1.5 ln T / T, the estimator's floor over T); 'T/2' the median change of a start's estimate between "
+             f"{ab['checkpoint']:g} s and {ab['duration']:g} s (the convergence check).", "",
+             head + "median | IQR | min .. max | > floor | T/2 |",
+             "|---|" + ("---|---|" if longs else "") + "---|---|---|---|---|"]
+    for name, v in ab["variants"].items():
+        note = " (RK4 unstable at this dt: eps below c2 dt / (2.785 a3))" if v.get("rk4_unstable") else ""
+        cells = f"| {name}{note} | " + (f"{lam(v.get('default_start'))} | {lam(v.get('ramp0_start'))} | "
+                                         if longs else "")
+        conv = v.get("median_abs_change_from_half")
+        lines.append(cells + f"{v['median']:+.4f} | [{v['q25']:+.4f}, {v['q75']:+.4f}] | "
+                     f"{v['min']:+.4f} .. {v['max']:+.4f} | {100 * v['frac_positive']:.0f} % | "
+                     f"{'-' if conv is None else format(conv, '.4f')} |")
+    pos = [n for n, v in ab["variants"].items() if v["frac_positive"] >= 0.5 and not v.get("rk4_unstable")]
+    neg = [n for n, v in ab["variants"].items() if v["frac_positive"] < 0.5 and not v.get("rk4_unstable")]
+    lines += ["", "Above the floor from at least half of the starts: " + (", ".join(pos) or "no variant") +
+              "; from fewer than half: " + (", ".join(neg) or "no variant") + ". From a single start a "
+              "variant's exponent can lie anywhere in its min .. max column, so a comparison of two "
+              "variants from one start does not rank them."]
+    return lines
 
 
 def _lyapunov_figure(ly: dict, path: Path) -> Path:
@@ -392,10 +459,12 @@ def _markdown(runs, metrics, figs, extras, root: Path, quick: bool) -> str:
                       "`python -m umsnn_mj.studies.nn`).", "",
                       f"![chi and chi_hat]({(root / 'figures' / 'nn_chi.png').relative_to(root).as_posix()})",
                       "", f"**Why q2 leaves q2d:** the passive link follows its zero dynamics (eq 51 along "
-                      f"q1d), whose largest Lyapunov exponent along the reference is "
-                      f"{_f(ly.get('exponent'), ' 1/s')} (+- {_f(ly.get('stderr'))}, Benettin's method over "
-                      f"{ly['duration']:g} s); nothing in the law steers q2 (tau acts on q1, and tau_n only "
-                      "through |delta_n|). See `python -m umsnn_mj.studies.lyapunov`."]
+                      f"q1d), whose largest Lyapunov exponent along the default reference from the "
+                      f"default start is {_f(ly.get('exponent'), ' 1/s')} (+- {_f(ly.get('stderr'))}, "
+                      f"Benettin's method over {ly['duration']:g} s); nothing in the law steers q2 (tau "
+                      "acts on q1, and tau_n only through |delta_n|). The exponent depends on the start "
+                      "of q2d and of the drive and on how eq 51's friction is written (below). See "
+                      "`python -m umsnn_mj.studies.lyapunov`.", *ablation_lines(extras["ablation"])]
         for p, alt in ((extras["lyapunov_figure"], "the Lyapunov exponent"),
                        (extras["hour_figure"], "the default arm over its long run")):
             lines += ["", f"![{alt}]({p.relative_to(root).as_posix()})"]
