@@ -151,6 +151,13 @@ def test_ablation_reports_a_spread_per_variant():
         assert v["frac_positive"] == np.mean(np.array(lam) > positive_floor(40.0)) and r["positive"] > 0
         assert v["default_start_short"]["ramp"] == 3.0 and "default_start" not in v
     assert not r["variants"]["sgn"]["rk4_unstable"] and r["variants"]["tanh 1e-6"]["rk4_unstable"]
+    from umsnn_mj.viz.report import ablation_lines
+
+    text = "\n".join(ablation_lines(r))
+    for name, v in r["variants"].items():  # one row per variant, its median and range
+        row = next(line for line in text.splitlines() if line.startswith(f"| {name}"))
+        assert f"{v['median']:+.4f}" in row and f"{v['min']:+.4f} .. {v['max']:+.4f}" in row
+    assert "RK4 unstable" in text and "4 starts" in text
     assert rk4_stable_eps(get_preset("manipulator"), 1e-3) == pytest.approx(5.2e-6, rel=0.01)
 
 

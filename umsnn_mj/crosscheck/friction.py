@@ -347,10 +347,12 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
 ARM_FRICTION_EPS = np.logspace(-8, -1, 57)  # rad/s, the tanh widths tried (8 per decade)
 
 
-def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool, timestep: float):
+def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool, timestep: float,
+                      states: bool = False):
     """Step the arm with the shoulder held on ``shoulder(t)`` (a stiff PD on qfrc_applied) and
     ``elbow_torque(t)`` applied at the elbow (plus -tau_d2 when ``dist``); returns t, v2 and the
-    elbow's constraint force (qfrc_constraint[1]) after each step."""
+    elbow's constraint force (qfrc_constraint[1]) after each step, and with ``states`` also
+    qpos and qvel (n + 1, 2) from t = 0."""
     import mujoco
 
     from umsnn_mj.plants import manipulator as arm
@@ -365,6 +367,8 @@ def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool,
     q1, _, _ = shoulder(np.array([0.0]))
     data.qpos[0] = q1[0]
     mujoco.mj_forward(model, data)
+    qpos, qvel = np.empty((n + 1, 2)), np.empty((n + 1, 2))
+    qpos[0], qvel[0] = data.qpos, data.qvel
     for k in range(n):
         tk = data.time
         q1, dq1, _ = shoulder(np.array([tk]))
@@ -372,7 +376,8 @@ def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool,
         data.qfrc_applied[1] = elbow_torque(tk) - (p.a2 * math.sin(p.dist_freq * tk) if dist else 0.0)
         mujoco.mj_step(model, data)
         t[k], v2[k], f2[k] = data.time, data.qvel[1], data.qfrc_constraint[1]
-    return t, v2, f2
+        qpos[k + 1], qvel[k + 1] = data.qpos, data.qvel
+    return (t, v2, f2, qpos, qvel) if states else (t, v2, f2)
 
 
 def fit_friction_law(v, f, c: float, eps_grid=ARM_FRICTION_EPS) -> dict:
@@ -410,7 +415,10 @@ def passive_joint_friction(*, duration: float = 40.0, timestep: float = 1e-3) ->
         "sticking": dict(elbow_torque=lambda t: 0.015 * math.sin(0.5 * t), shoulder=hold, dist=False),
         "reference": dict(elbow_torque=lambda t: 0.0, shoulder=lambda t: _q1d(t, 0.0, ref_c), dist=True),
     }
-    out = {"c2": p.c2, "timestep": timestep, "duration": duration}
+    out = {"c2": p.c2, "timestep": timestep, "duration": duration, "motions": {
+        "reversal": "shoulder held at 0, 0.1 sin(0.5 t) N m at the elbow",
+        "sticking": "shoulder held at 0, 0.015 sin(0.5 t) N m at the elbow",
+        "reference": "shoulder on q1d (ramp 3 s from 0), tau_d2 at the elbow, no elbow control"}}
     for name, kw in motions.items():
         t, v, f = _arm_friction_run(p, duration=duration, timestep=timestep, **kw)
         fit = fit_friction_law(v, f, p.c2)
@@ -424,3 +432,16 @@ def passive_joint_friction(*, duration: float = 40.0, timestep: float = 1e-3) ->
         fit["samples"] = {"t": t[::10].tolist(), "v": v[::10].tolist(), "f": f[::10].tolist()}
         out[name] = fit
     return out
+
+
+def reference_motion_states(*, duration: float, timestep: float = 1e-3):
+    """The "reference" motion of :func:`passive_joint_friction` (shoulder on q1d from q1 = 0,
+    tau_d2 at the elbow): t from 0 (n + 1,), qpos and qvel (n + 1, 2)."""
+    from umsnn_mj.plants.manipulator import ManipulatorParams
+    from umsnn_mj.sim.reference import ManipulatorReferenceConfig, _q1d
+
+    c = ManipulatorReferenceConfig()
+    t, _, _, qpos, qvel = _arm_friction_run(ManipulatorParams(), duration=duration, timestep=timestep,
+                                            elbow_torque=lambda t: 0.0, shoulder=lambda t: _q1d(t, 0.0, c),
+                                            dist=True, states=True)
+    return np.concatenate(([0.0], t)), qpos, qvel

@@ -19,10 +19,11 @@ one key moves it and a sweep spec can grid over it. Three measurements:
   many starts, as a spread (median, quartiles, range, share above the estimator's floor), with
   the estimate at half the horizon as a convergence check; the estimator itself is pinned on
   rest points of known exponent (tests/test_lyapunov.py);
-* ``friction`` / ``matched``: the friction law MuJoCo's elbow applies
-  (:func:`umsnn_mj.crosscheck.friction.passive_joint_friction`: a soft constraint, c2 tanh(v /
-  eps) with eps of 2e-5 rad/s along the reference fits it, sgn less well), and the hour of the
-  default arm with q2d's friction as printed and as fitted;
+* ``friction`` / ``lawfit`` / ``matched``: the friction MuJoCo's elbow applies
+  (:func:`umsnn_mj.crosscheck.friction.passive_joint_friction`, a soft constraint: its force
+  reading along the reference is fitted best by c2 tanh(v / 2e-5 rad/s)); which law makes eq 51
+  follow MuJoCo's passive joint along q1d (:func:`friction_law_vs_plant`: sgn, closest of those
+  tried); and the hour of the default arm with q2d's friction sgn and tanh of the fitted width;
 * :func:`run_case` / :func:`run_cases`: the closed loop in MuJoCo (the runner's fast path),
   reduced to one row per second (max |q2 - q2d|, max |tau|, ...) and a few scalars, among them
   the first t with |tau| > 60 N m.
@@ -204,8 +205,9 @@ def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float =
 # --- the ablation of eq 51 as a distribution over starts ---------------------------------------
 
 # The variants of eq 51 (overrides of the default preset): its Coulomb term as printed (sgn),
-# smoothed (tanh, several widths; 2e-5 rad/s is the width that fits MuJoCo's elbow friction along
-# the reference, crosscheck.friction.passive_joint_friction), none, and without the disturbance.
+# smoothed (tanh, several widths; 2e-5 rad/s is the width that fits the force reading of MuJoCo's
+# elbow along the reference, crosscheck.friction.passive_joint_friction), none, and without the
+# disturbance.
 ABLATION_VARIANTS = {
     "sgn (as printed)": [],
     "no friction": ["reference.q2d_friction=none"],
@@ -335,6 +337,31 @@ def zero_dynamics_along(t, q1, q1dot, q1ddot, x0: float, cfg: RunConfig) -> np.n
     for k in range(zd.n):
         zd.advance(k, k + 1, X, V)
         out[k + 1] = X[0]
+    return out
+
+
+def friction_law_vs_plant(*, duration: float = 60.0, times=(10.0, 20.0, 40.0, 60.0), laws=None,
+                          timestep: float = 1e-3) -> dict:
+    """Which friction law makes eq 51 follow MuJoCo's elbow: MuJoCo's arm with the shoulder on
+    q1d (a stiff PD, no law) and tau_d2 at the elbow, and eq 51 driven by the q1 MuJoCo measured
+    (:func:`zero_dynamics_along`) from the same start, per law; max |q2_51 - q2_MuJoCo| up to
+    each of ``times``, MuJoCo and eq 51 both at ``timestep``. What is left with the best law is
+    the two integrators' own error (MuJoCo holds qfrc_applied over a step: first order in dt)."""
+    from umsnn_mj.crosscheck.friction import reference_motion_states
+    from umsnn_mj.sim.presets import get_preset
+
+    laws = laws or {"sgn": ["reference.q2d_friction=sgn"], "no friction": ["reference.q2d_friction=none"],
+                    **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
+                       for e in (1e-3, 1e-4, 2e-5, 1e-5)}}
+    t, q, qd = reference_motion_states(duration=duration, timestep=timestep)
+    dt = float(t[1] - t[0])
+    qdd1 = np.gradient(qd[:, 0], dt)
+    out = {"duration": duration, "timestep": timestep, "times": [a for a in times if a <= duration], "laws": {}}
+    for name, ov in laws.items():
+        cfg = apply_overrides(get_preset("manipulator"), ov)
+        q2 = zero_dynamics_along(t, q[:, 0], qd[:, 0], qdd1, float(q[0, 1]), cfg)
+        err = np.abs(q2 - q[:, 1])
+        out["laws"][name] = {f"{a:g}": float(err[t <= a + 1e-9].max()) for a in out["times"]}
     return out
 
 
@@ -571,7 +598,7 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "ablation", "friction", "matched", "departure", "torque",
+    ap.add_argument("what", choices=("zero", "ablation", "friction", "lawfit", "matched", "departure", "torque",
                                        "candidates", "robust", "cart", "steer", "mechanism", "figure"))
     ap.add_argument("--candidate", default="tau_n_max40+wrap", choices=sorted(CANDIDATES),
                     help="for 'robust': a CANDIDATES name (default: the default preset's)")
@@ -635,7 +662,16 @@ def main(argv=None) -> int:
                   f"(rms {d['rms_tanh_best']:.2e}), slope in |f| < c2/2 as eps: {d['eps_slope_median']:.2g} rad/s",
                   flush=True)
         return 0
-    if a.what == "matched":  # the hour with q2d's friction as printed and as MuJoCo applies it
+    if a.what == "lawfit":  # eq 51 per friction law against MuJoCo's elbow along q1d
+        res = {}
+        for dt in (1e-3, 2.5e-4):
+            r = res[f"{dt:g}"] = friction_law_vs_plant(duration=a.duration or 60.0, timestep=dt)
+            for name, e in r["laws"].items():
+                print(f"dt {dt:g}, {name}: max |q2_51 - q2_MuJoCo| "
+                      + ", ".join(f"{v:.2e} (<= {k} s)" for k, v in e.items()), flush=True)
+        (a.out / "friction_law_vs_plant.json").write_text(json.dumps(res, indent=1))
+        return 0
+    if a.what == "matched":  # the hour with q2d's friction sgn (as printed) and tanh of the fitted width
         dur = a.duration or 3600.0
         eps_f = matched_friction_eps(a.out)
         laws = {"sgn": ["reference.q2d_friction=sgn"],
@@ -708,9 +744,10 @@ MATCHED_STARTS = [("eps0", 0.0, "reference"), ("plant_p1e-5", 1e-5, "plant"), ("
 
 
 def matched_friction_eps(out: Path) -> float:
-    """The tanh width that fits MuJoCo's elbow friction along the reference (the "reference"
-    motion of :func:`~umsnn_mj.crosscheck.friction.passive_joint_friction`), to one digit;
-    measured once and kept in ``out``/passive_friction.json."""
+    """The tanh width that fits the force reading of MuJoCo's elbow friction along the reference
+    (the "reference" motion of :func:`~umsnn_mj.crosscheck.friction.passive_joint_friction`), to
+    one digit; measured once and kept in ``out``/passive_friction.json. (The trajectory test,
+    :func:`friction_law_vs_plant`, finds sgn closer to MuJoCo's passive joint.)"""
     f = Path(out) / "passive_friction.json"
     if not f.exists():
         from umsnn_mj.crosscheck.friction import passive_joint_friction

@@ -379,7 +379,9 @@ def write_tables(out: Path) -> Path:
              torque_table(out), "\n## Candidates\n", candidate_table(out),
              "\n## Robustness of chosen candidates\n", robust_table(out),
              "\n## q2 over the hour\n", hour_q2_table(out), "\n", plant_separation_table(out),
-             "\n## q2d's friction as printed and as MuJoCo applies it\n", matched_table(out),
+             "\n## The exponent of eq 51 over variants and starts\n", ablation_table(out),
+             "\n## The passive joint's friction in MuJoCo\n", friction_tables(out),
+             "\n## The hour with q2d's friction sgn and tanh of the fitted width\n", matched_table(out),
              "\n## Cart\n", cart_table(out)]
     path = out / "TABLES.md"
     path.write_text("\n".join(parts) + "\n")
@@ -493,15 +495,15 @@ def hour_q2_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
 
 
 def matched_table(out: Path) -> str:
-    """The hour of the default arm with q2d's friction as printed (sgn) and as MuJoCo's elbow
-    applies it (tanh of the fitted width): per law and start, the first t at which |q2 - q2d|
+    """The hour of the default arm with q2d's friction as printed (sgn) and as tanh of the width
+    fitted to the force reading of MuJoCo's elbow: per law and start, the first t at which |q2 - q2d|
     (max per second, raw) exceeds 0.05 and 1 rad, its value at a few times, and the wrapped
     error over the last 1000 s; then how far the two q2d(t) (and the two plants' q2) are apart."""
     cs = sorted((load_case(f) for f in glob.glob(str(out / "matched_*.json"))), key=lambda d: d["case"]["name"])
     if not cs:
         return ""
     lines = ["default preset, 1 h; q2d's Coulomb term per reference.q2d_friction (tanh: the width fitted "
-             "to MuJoCo's elbow along the reference, `friction` command)\n",
+             "to the force reading of MuJoCo's elbow along the reference, `friction` command)\n",
              "| run | first t, abs(q2 - q2d) > 0.05 rad | > 1 rad | " + " | ".join(f"{t} s" for t in HOUR_TIMES)
              + " | wrapped, t > 2600 s: median | fraction < 0.01 rad |", "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 2)]
 
@@ -531,3 +533,46 @@ def matched_table(out: Path) -> str:
                      f"{dq2d[t <= 100].max():.2g} rad up to 100 s, {dq2d.max():.3g} over the hour; "
                      f"the plants' q2: {dq2[t <= 100].max():.2g} / {dq2.max():.3g} rad")
     return "\n".join(lines)
+
+
+def friction_tables(out: Path) -> str:
+    """The elbow's friction in MuJoCo (``friction`` command) against sgn and tanh, and eq 51 per
+    friction law against MuJoCo's passive joint along q1d (``lawfit`` command)."""
+    lines = []
+    f = out / "passive_friction.json"
+    if f.exists():
+        r = json.loads(f.read_text())
+        grid = np.array([float(e) for e in r["reference"]["rms_tanh"]])
+        show = [grid[np.argmin(np.abs(np.log(grid / e)))] for e in (1e-3, 1e-4, 2e-5, 1e-5, 1e-6)]
+        lines += [f"MuJoCo's elbow friction (frictionloss c2 = {r['c2']:g} N m, timestep {r['timestep']:g} s, "
+                  f"{r['duration']:g} s per motion): RMS of f - (-c2 law(v)) in N m over every step\n",
+                  "| motion | sgn | none | " + " | ".join(f"tanh {e:.2g}" for e in show)
+                  + " | best tanh eps (rad/s) | max abs(v) with abs(f) < c2/2 (rad/s) | c2 abs(v)/abs(f) there, median |",
+                  "|---|---|---|" + "---|" * (len(show) + 3)]
+        for k in ("reversal", "sticking", "reference"):
+            d = r[k]
+            rt = {float(e): v for e, v in d["rms_tanh"].items()}
+            lines.append(f"| {k}: {r.get('motions', {}).get(k, '')} | {d['rms_sgn']:.2e} | {d['rms_none']:.2e} | "
+                         + " | ".join(f"{rt[e]:.2e}" for e in show)
+                         + f" | {d['eps_best']:.2g} | {_fmt(d['band_max_abs_v'])} | {_fmt(d['eps_slope_median'])} |")
+    f = out / "friction_law_vs_plant.json"
+    if f.exists():
+        res = json.loads(f.read_text())
+        for dt, r in res.items():
+            lines += [f"\neq 51 driven by MuJoCo's measured q1 against MuJoCo's q2 (shoulder on q1d, tau_d2, "
+                      f"no law), timestep {dt} s: max abs(q2_51 - q2_MuJoCo) (rad) up to t\n",
+                      "| q2d friction | " + " | ".join(f"{a:g} s" for a in r["times"]) + " |",
+                      "|---|" + "---|" * len(r["times"])]
+            for name, e in r["laws"].items():
+                lines.append(f"| {name} | " + " | ".join(f"{v:.2e}" for v in e.values()) + " |")
+    return "\n".join(lines)
+
+
+def ablation_table(out: Path) -> str:
+    """The ablation of eq 51 (``ablation`` command), as the report shows it."""
+    f = out / "ablation.json"
+    if not f.exists():
+        return ""
+    from umsnn_mj.viz.report import ablation_lines
+
+    return "\n".join(ablation_lines(json.loads(f.read_text())))
