@@ -8,9 +8,19 @@ from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.reference import cart_reference, manipulator_reference
 from umsnn_mj.sim.runner import simulate
-from umsnn_mj.studies.lyapunov import (ZeroDynamics, ablation, benettin_starts, fit_growth,
-                                       lyapunov_benettin, perturbed, positive_floor, reduce_rollout, rk4_stable_eps,
-                                       zero_dynamics_separation)
+from umsnn_mj.studies.lyapunov import (
+    ZeroDynamics,
+    ablation,
+    benettin_starts,
+    fit_growth,
+    friction_law_vs_plant,
+    lyapunov_benettin,
+    perturbed,
+    positive_floor,
+    reduce_rollout,
+    rk4_stable_eps,
+    zero_dynamics_separation,
+)
 
 
 def test_q2d0_offset_moves_only_the_reference_start():
@@ -189,3 +199,15 @@ def test_mujoco_elbow_friction_is_bounded_and_soft():
     # the widths that fit (measured 7.5e-5 creeping, 1.8e-5 along the reference): 1e-5 .. 1e-4
     for k in ("sticking", "reference"):
         assert 1e-5 <= r[k]["eps_best"] <= 1e-4
+
+
+@pytest.mark.slow
+def test_eq51_with_sgn_follows_mujocos_passive_joint():
+    """Driven by the q1 MuJoCo measured, eq 51 with c2 sgn(v) stays on MuJoCo's q2 (the two
+    integrators' error at 1 ms, measured 2.5e-4 rad over 5 s; tanh 1e-3: 1.3e-3) while eq 51
+    without friction is off by 0.28 rad (~5 s on a loaded machine)."""
+    r = friction_law_vs_plant(duration=5.0, times=(5.0,), laws={
+        "sgn": [], "none": ["reference.q2d_friction=none"],
+        "tanh 1e-3": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=1e-3"]})
+    e = {k: v["5"] for k, v in r["laws"].items()}
+    assert e["sgn"] < 1e-3 and e["none"] > 0.1 and e["sgn"] < e["tanh 1e-3"]
