@@ -228,10 +228,37 @@ def _cart(out: Path, files: list) -> None:
     files.append(path)
 
 
+def _matched(out: Path, files: list) -> None:
+    """The hour with q2d's friction sgn and tanh (matched_* runs): |q2 - q2d| raw and wrapped,
+    sampled each second, and q2, q2d themselves."""
+    cs = sorted((load_case(f) for f in glob.glob(str(out / "matched_*.json"))), key=lambda d: d["case"]["name"])
+    if not cs:
+        return
+    path = out / "matched.png"
+    with _figure(path, 2, 1, figsize=(9, 6), sharex=True) as (_, axes):
+        for d in cs:
+            s = d["series"]
+            name = d["case"]["name"].removeprefix("matched_")
+            ls = "-" if name.startswith("sgn") else "--"
+            w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
+            axes[0].semilogy(s["t"], np.maximum(w, 1e-6), ls, lw=0.7, label=name)
+            if name.endswith("eps0"):
+                axes[1].plot(s["t"], s["q2d"], ls, lw=1.0, label=f"q2d, {name}")
+                axes[1].plot(s["t"], s["q2"], ls, lw=0.6, alpha=0.6, label=f"q2, {name}")
+        axes[0].set_ylabel("wrapped abs(q2 - q2d) (rad)")
+        axes[0].set_title("default arm, 1 h: q2d's friction sgn (solid) and tanh of the fitted width (dashed)",
+                          fontsize=9)
+        axes[0].legend(fontsize=7, ncol=2)
+        axes[1].set_ylabel("rad")
+        axes[1].set_xlabel("t (s)")
+        axes[1].legend(fontsize=7, ncol=2)
+    files.append(path)
+
+
 def make_figures(out: Path, *, q2_candidate: str = "tau_n_max40+wrap") -> list[Path]:
     out = Path(out)
     files: list[Path] = []
-    for f in (_departure, _lyapunov, _torque, _candidates, _cart):
+    for f in (_departure, _lyapunov, _torque, _candidates, _cart, _matched):
         f(out, files)
     _q2_hour(out, files, q2_candidate)
     for p in files:
@@ -505,7 +532,8 @@ def matched_table(out: Path) -> str:
     lines = ["default preset, 1 h; q2d's Coulomb term per reference.q2d_friction (tanh: the width fitted "
              "to the force reading of MuJoCo's elbow along the reference, `friction` command)\n",
              "| run | first t, abs(q2 - q2d) > 0.05 rad | > 1 rad | " + " | ".join(f"{t} s" for t in HOUR_TIMES)
-             + " | wrapped, t > 2600 s: median | fraction < 0.01 rad |", "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 2)]
+             + " | wrapped, t > 2600 s: median | fraction < 0.01 rad | wrapped < 0.01 rad from |",
+             "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 3)]
 
     def first(t, x, lim):
         i = np.nonzero(x > lim)[0]
@@ -517,8 +545,10 @@ def matched_table(out: Path) -> str:
         w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
         late = t > (2600.0 if t[-1] > 2600.0 else 0.72 * t[-1])
         cells = [_fmt(e[np.searchsorted(t, t_)]) if t_ <= t[-1] else "-" for t_ in HOUR_TIMES]
+        over = np.nonzero(w >= 0.01)[0]
+        settled = "never" if len(over) and over[-1] == len(w) - 1 else (f"{t[over[-1] + 1]:.0f} s" if len(over) else "start")
         lines.append(f"| {d['case']['name'].removeprefix('matched_')} | {first(t, e, 0.05)} | {first(t, e, 1.0)} | "
-                     + " | ".join(cells) + f" | {np.median(w[late]):.2g} | {np.mean(w[late] < 0.01):.2f} |")
+                     + " | ".join(cells) + f" | {np.median(w[late]):.2g} | {np.mean(w[late] < 0.01):.2f} | {settled} |")
     by = {d["case"]["name"]: d["series"] for d in cs}
     pairs = [(n, n.replace("matched_sgn_", "matched_tanh", 1)) for n in by if n.startswith("matched_sgn_")]
     for a, _ in pairs:
