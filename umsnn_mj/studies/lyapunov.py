@@ -739,8 +739,10 @@ def main(argv=None) -> int:
     return 0
 
 
-# The starts of the "matched" hour runs (label, eps, where): on q2d, and the plant 1e-5 either side.
-MATCHED_STARTS = [("eps0", 0.0, "reference"), ("plant_p1e-5", 1e-5, "plant"), ("plant_m1e-5", -1e-5, "plant")]
+# The starts of the "matched" hour runs (label, eps, where): on q2d, the plant 1e-5 either side
+# (the same q2d(t)), and the reference 1e-3 either side (another q2d(t) each).
+MATCHED_STARTS = [("eps0", 0.0, "reference"), ("plant_p1e-5", 1e-5, "plant"), ("plant_m1e-5", -1e-5, "plant"),
+                  ("ref_p1e-3", 1e-3, "reference"), ("ref_m1e-3", -1e-3, "reference")]
 
 
 def matched_friction_eps(out: Path) -> float:

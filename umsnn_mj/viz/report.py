@@ -350,8 +350,11 @@ def ablation_lines(ab: dict) -> list[str]:
                      f"{'-' if conv is None else format(conv, '.4f')} |")
     pos = [n for n, v in ab["variants"].items() if v["frac_positive"] >= 0.5 and not v.get("rk4_unstable")]
     neg = [n for n, v in ab["variants"].items() if v["frac_positive"] < 0.5 and not v.get("rk4_unstable")]
-    lines += ["", "Above the floor from at least half of the starts: " + (", ".join(pos) or "no variant") +
-              "; from fewer than half: " + (", ".join(neg) or "no variant") + ". From a single start a "
+    def names(ns):
+        return "; ".join(f"\"{n}\"" for n in ns) or "no variant"
+
+    lines += ["", "Above the floor from at least half of the starts: " + names(pos) +
+              ". From fewer than half: " + names(neg) + ". From a single start a "
               "variant's exponent can lie anywhere in its min .. max column, so a comparison of two "
               "variants from one start does not rank them."]
     return lines
