@@ -54,7 +54,7 @@ REASON_CYCLE = (
     "one cycle of the default theta_d vs stick-slip (same normal-force reading): the soft friction "
     "(solref 0.02 s) turns round ~11 ms (at 8 mm/s) before x_dot reaches 0 at the cycle's reversal, "
     "so the cart slides back less: measured +1.69 % contact, +1.73 % frictionloss, in proportion to the "
-    "contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the issue's bar"
+    "contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the bar set for it"
 )
 # Settings whose figures are checked, with their excursion tolerance (m).
 CART_CHECKED = {"contact elliptic+noslip20 (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}

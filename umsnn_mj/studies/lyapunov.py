@@ -1,4 +1,4 @@
-"""Long horizons (issue 9): how far q2 departs from q2d, how fast, and when the torque leaves 60 N m.
+"""Long horizons: how far q2 departs from q2d, how fast, and when the torque leaves 60 N m.
 
 The passive link of the arm obeys the passive row of eq (50) whatever the law does. Along
 q1 = q1d that row is the zero dynamics, and q2d (eq 51) is one of its solutions, started at
@@ -55,7 +55,7 @@ import numpy as np
 from umsnn_mj.sim.config import RunConfig, apply_overrides
 from umsnn_mj.sim.reference import _q1d
 
-TAU_LIMIT = 60.0  # N m, the torque bound of issue 9 (the paper's Fig. 5 shows [-20, 50])
+TAU_LIMIT = 60.0  # N m, the long-horizon torque target (the paper's Fig. 5 shows [-20, 50])
 
 
 # --- eq 51 alone, compiled, many initial conditions at once --------------------------------
