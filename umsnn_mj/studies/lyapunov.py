@@ -11,7 +11,19 @@ one key moves it and a sweep spec can grid over it. Three measurements:
   and from q2d(0) + eps: |q2d(eps) - q2d(0)| against t, the tangent growth along the reference;
 * :func:`lyapunov_benettin`: the same equation, the separation renormalised to d0 every
   ``renorm`` seconds (Benettin's method): the largest Lyapunov exponent along the reference as
-  the mean log growth per second, with the standard error over blocks;
+  the mean log growth per second, with the standard error over blocks. It is the exponent of one
+  solution: it depends on q2d(0), q2d_dot(0) and the drive's start (reference.ramp) as well as
+  on eq 51's terms, and on how its Coulomb term is written (reference.q2d_friction: sgn as
+  printed, tanh of a width, none);
+* :func:`ablation`: that exponent for every variant of eq 51 (:data:`ABLATION_VARIANTS`) from
+  many starts, as a spread (median, quartiles, range, share above the estimator's floor), with
+  the estimate at half the horizon as a convergence check; the estimator itself is pinned on
+  rest points of known exponent (tests/test_lyapunov.py);
+* ``friction`` / ``lawfit`` / ``matched``: the friction MuJoCo's elbow applies
+  (:func:`umsnn_mj.crosscheck.friction.passive_joint_friction`, a soft constraint: its force
+  reading along the reference is fitted best by c2 tanh(v / 2e-5 rad/s)); which law makes eq 51
+  follow MuJoCo's passive joint along q1d (:func:`friction_law_vs_plant`: sgn, closest of those
+  tried); and the hour of the default arm with q2d's friction sgn and tanh of the fitted width;
 * :func:`run_case` / :func:`run_cases`: the closed loop in MuJoCo (the runner's fast path),
   reduced to one row per second (max |q2 - q2d|, max |tau|, ...) and a few scalars, among them
   the first t with |tau| > 60 N m.
@@ -19,7 +31,7 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 * :func:`mechanism`: the eta 2-cycle and the sampled loop's gain limit behind the blow-up;
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
-``python -m umsnn_mj.studies.lyapunov {zero,departure,torque,candidates,robust,cart,steer,mechanism,figure} --out DIR``
+``python -m umsnn_mj.studies.lyapunov {zero,ablation,friction,lawfit,matched,departure,torque,candidates,robust,cart,steer,mechanism,figure} --out DIR``
 writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
 measured: docs/long_horizon.md). ``candidates`` and ``robust`` start every candidate from the
 printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
@@ -50,10 +62,13 @@ TAU_LIMIT = 60.0  # N m, the long-horizon torque bound (the paper's Fig. 5 shows
 
 @numba.njit(cache=True)
 def _accel(q1, dq1, ddq1, x, v, t, pp):
-    """passive_reference_accel with pp = (a2, a3, m2 lc2 g, fv2, c2, a2_dist, w_dist, fric, dist)."""
+    """passive_reference_accel with pp = (a2, a3, m2 lc2 g, fv2, c2, a2_dist, w_dist, fric, dist, eps);
+    fric = 0 none, 1 c2 sgn(v), 2 c2 tanh(v / eps) (ManipulatorReferenceConfig.friction_code)."""
     rest = (pp[0] * math.cos(x) + pp[1]) * ddq1 + pp[0] * math.sin(x) * dq1 * dq1 + pp[2] * math.cos(q1 + x)
-    if pp[7] > 0.5:
+    if pp[7] == 1.0:
         rest += pp[3] * v + pp[4] * (v > 0) - pp[4] * (v < 0)
+    elif pp[7] == 2.0:
+        rest += pp[3] * v + pp[4] * math.tanh(v / pp[9])
     if pp[8] > 0.5:
         rest += pp[5] * math.sin(pp[6] * t)
     return -rest / pp[1]
@@ -93,7 +108,8 @@ class ZeroDynamics:
         h = np.diff(t)
         self.mid = np.ascontiguousarray(np.column_stack(_q1d(t[:-1] + 0.5 * h, cfg.q0[0], c)))
         self.pp = np.array([p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2,
-                            p.c2, p.a2, p.dist_freq, float(c.q2d_friction), float(c.q2d_disturbance)])
+                            p.c2, p.a2, p.dist_freq, float(c.friction_code), float(c.q2d_disturbance),
+                            float(c.q2d_friction_eps)])
 
     def advance(self, k0: int, k1: int, X, V) -> None:
         _rk4(k0, k1, self.dt, X, V, self.drive, self.mid, self.pp)
@@ -117,44 +133,173 @@ def zero_dynamics_separation(cfg: RunConfig, eps, *, duration: float, dt: float,
     return np.array(ts), np.array(seps), np.array(base)
 
 
-def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float = 1e-8,
-                      renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
-                      block: float = 100.0) -> dict:
-    """Largest Lyapunov exponent of eq 51 along the reference by Benettin's method: ``n_dirs``
-    companions at distance d0 (random directions in (q2, q2_dot), from ``seed``), each
-    renormalised to d0 every ``renorm`` s; lambda = sum log(d/d0) / time after ``t_skip``.
-    Returns lambda per companion, the mean, and the standard error over ``block``-second blocks
-    (of the companions' mean)."""
+def benettin_starts(cfg: RunConfig, starts, *, duration: float, dt: float, d0: float = 1e-8,
+                    renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
+                    block: float = 100.0, checkpoints=()) -> list[dict]:
+    """:func:`lyapunov_benettin` from several starts (q2d(0), q2d_dot(0)) of eq 51 along the
+    same drive (cfg's q1d), integrated together: every start gets ``n_dirs`` companions in the
+    same random directions (from ``seed``). ``checkpoints``: times (s) at which the running
+    estimate sum log(d/d0) / (t - t_skip) is also reported (the convergence check)."""
     rng = np.random.default_rng(seed)
     zd = ZeroDynamics(cfg, dt, duration)
     ang = rng.uniform(0, 2 * np.pi, n_dirs)
     ux, uv = np.cos(ang), np.sin(ang)
-    x = float(cfg.q0[1]) - cfg.reference.q2d0_offset
-    v = 0.0
-    X = np.concatenate(([x], x + d0 * ux))
-    V = np.concatenate(([v], v + d0 * uv))
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    ns, w = len(starts), n_dirs + 1
+    X = np.empty(ns * w)
+    V = np.empty(ns * w)
+    for i, (x, v) in enumerate(starts):
+        X[i * w], V[i * w] = x, v
+        X[i * w + 1:(i + 1) * w], V[i * w + 1:(i + 1) * w] = x + d0 * ux, v + d0 * uv
+    base = np.arange(ns) * w
+    comp = (base[:, None] + 1 + np.arange(n_dirs)[None, :]).ravel()
+    owner = np.repeat(base, n_dirs)
     m = int(round(renorm / dt))
     logs, times = [], []
     for k in range(0, zd.n - m + 1, m):
         zd.advance(k, k + m, X, V)
-        dx, dv = X[1:] - X[0], V[1:] - V[0]
+        dx, dv = X[comp] - X[owner], V[comp] - V[owner]
         d = np.hypot(dx, dv)
-        logs.append(np.log(d / d0))
+        logs.append(np.log(d / d0).reshape(ns, n_dirs))
         times.append((k + m) * dt)
-        X[1:] = X[0] + d0 * dx / d
-        V[1:] = V[0] + d0 * dv / d
-    logs, times = np.array(logs), np.array(times)
+        X[comp] = X[owner] + d0 * dx / d
+        V[comp] = V[owner] + d0 * dv / d
+    logs, times = np.array(logs), np.array(times)  # (n_renorm, ns, n_dirs)
     keep = times > t_skip
     L, T = logs[keep], keep.sum() * renorm
-    lam = L.sum(axis=0) / T
     per_block = int(round(block / renorm))
     nb = len(L) // per_block
-    blocks = L[: nb * per_block].mean(axis=1).reshape(nb, per_block).sum(axis=1) / block
-    return {"lambda_per_direction": lam.tolist(), "lambda": float(lam.mean()),
-            "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
-            "n_blocks": int(nb), "block_s": block, "duration": duration, "dt": dt, "d0": d0,
-            "renorm": renorm, "t_skip": t_skip, "log_growth_per_s": (L.mean(axis=1) / renorm).tolist(),
-            "times": times[keep].tolist()}
+    tk = times[keep]
+    out = []
+    for i in range(ns):
+        Li = L[:, i, :]
+        lam = Li.sum(axis=0) / T
+        blocks = Li[: nb * per_block].mean(axis=1).reshape(nb, per_block).sum(axis=1) / block
+        run = {float(c): float(Li[tk <= c].mean(axis=1).sum() / ((tk <= c).sum() * renorm))
+               for c in checkpoints if (tk <= c).any()}
+        out.append({"lambda_per_direction": lam.tolist(), "lambda": float(lam.mean()),
+                    "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
+                    "n_blocks": int(nb), "block_s": block, "duration": duration, "dt": dt, "d0": d0,
+                    "renorm": renorm, "t_skip": t_skip, "lambda_at": run,
+                    "start": [float(starts[i, 0]), float(starts[i, 1])],
+                    "log_growth_per_s": (Li.mean(axis=1) / renorm).tolist(), "times": tk.tolist()})
+    return out
+
+
+def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float = 1e-8,
+                      renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
+                      block: float = 100.0, q2d_dot0: float = 0.0) -> dict:
+    """Largest Lyapunov exponent of eq 51 along the reference by Benettin's method: ``n_dirs``
+    companions at distance d0 (random directions in (q2, q2_dot), from ``seed``), each
+    renormalised to d0 every ``renorm`` s; lambda = sum log(d/d0) / time after ``t_skip``.
+    From q2d(0) = q2(0) - reference.q2d0_offset and ``q2d_dot0``. Returns lambda per companion,
+    the mean, and the standard error over ``block``-second blocks (of the companions' mean).
+
+    The exponent is a property of one solution of eq 51, i.e. of its start and of the drive's
+    start (reference.ramp): :func:`ablation` reports its spread over starts."""
+    x = float(cfg.q0[1]) - cfg.reference.q2d0_offset
+    return benettin_starts(cfg, [(x, q2d_dot0)], duration=duration, dt=dt, d0=d0, renorm=renorm,
+                           n_dirs=n_dirs, seed=seed, t_skip=t_skip, block=block)[0]
+
+
+# --- the ablation of eq 51 as a distribution over starts ---------------------------------------
+
+# The variants of eq 51 (overrides of the default preset): its Coulomb term as printed (sgn),
+# smoothed (tanh, several widths; 2e-5 rad/s is the width that fits the force reading of MuJoCo's
+# elbow along the reference, crosscheck.friction.passive_joint_friction), none, and without the
+# disturbance.
+ABLATION_VARIANTS = {
+    "sgn (as printed)": [],
+    "no friction": ["reference.q2d_friction=none"],
+    **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
+       for e in (1e-2, 1e-3, 1e-4, 2e-5, 1e-5, 1e-6)},
+    "sgn, no disturbance": ["reference.q2d_disturbance=false"],
+    "no friction, no disturbance": ["reference.q2d_friction=none", "reference.q2d_disturbance=false"],
+    "tanh 0.001, no disturbance": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=0.001",
+                                   "reference.q2d_disturbance=false"],
+}
+# The starts: the drive's ramp (s) and (q2d(0), q2d_dot(0)); q1(0) = 0.09 rad (the default q0).
+ABLATION_RAMPS = (0.0, 3.0, 10.0)
+ABLATION_Q2D0 = (-0.09, 0.5, 1.0, 2.0)
+ABLATION_Q2DDOT0 = (0.0, 0.5)
+
+
+def positive_floor(duration: float) -> float:
+    """1/s: an exponent counts as positive above 1.5 ln(T) / T, the estimator's floor over T
+    (a tangent growing only linearly in t, as in the neutral case, gives about ln(T) / T)."""
+    return 1.5 * math.log(duration) / duration
+
+
+def _fmt_se(se) -> str:
+    return "-" if se is None else f"{se:.4f}"
+
+
+def rk4_stable_eps(cfg: RunConfig, dt: float) -> float:
+    """The smallest tanh width RK4 integrates stably at dt: the friction's stiffness
+    c2 / (a3 eps) times dt must stay below RK4's real-axis limit 2.785."""
+    p = cfg.params
+    return p.c2 * dt / (2.785 * (p.I2 + p.m2 * p.lc2**2))
+
+
+def ablation(*, duration: float = 1000.0, dt: float = 1e-3, n_dirs: int = 1, variants=None,
+             ramps=ABLATION_RAMPS, q2d0=ABLATION_Q2D0, q2ddot0=ABLATION_Q2DDOT0, checkpoints=None,
+             long_duration: float = 3600.0, long_dirs: int = 1) -> dict:
+    """The largest exponent of every eq 51 variant from every start (ramp x q2d(0) x q2d_dot(0)),
+    ``n_dirs`` companions over ``duration``, and per variant its spread: median, quartiles, min,
+    max, the fraction above :func:`positive_floor`. Convergence: each start's estimate at
+    duration / 2 beside the final one. Beside them, Benettin over ``long_duration`` with
+    ``long_dirs`` directions (the ``zero`` command's estimate, which uses 8) from the default
+    start (ramp 3 s, q2d(0) = -0.09, at rest) and from the same with ramp 0 (0 skips them).
+    Cost: (starts x (n_dirs + 1) x duration + 2 x (long_dirs + 1) x long_duration) trajectory-
+    seconds per variant, about 3e-4 s of one core each."""
+    from umsnn_mj.sim.presets import get_preset
+
+    variants = ABLATION_VARIANTS if variants is None else variants
+    half = duration / 2
+    checkpoints = (half,) if checkpoints is None else checkpoints
+    starts = [(x, v) for x in q2d0 for v in q2ddot0]
+    positive = positive_floor(duration)
+    out = {"duration": duration, "dt": dt, "n_dirs": n_dirs, "ramps": list(ramps), "q2d0": list(q2d0),
+           "q2ddot0": list(q2ddot0), "positive": positive, "checkpoint": half, "long_dirs": long_dirs,
+           "variants": {}}
+    for name, ov in variants.items():
+        rows = []
+        for ramp in ramps:
+            cfg = apply_overrides(get_preset("manipulator", "default"), [*ov, f"reference.ramp={ramp!r}"])
+            for (x, v), b in zip(starts, benettin_starts(cfg, starts, duration=duration, dt=dt,
+                                                          n_dirs=n_dirs, checkpoints=checkpoints)):
+                rows.append({"ramp": ramp, "q2d0": x, "q2ddot0": v, "lambda": b["lambda"],
+                             "stderr": b["stderr_blocks"], "lambda_half": b["lambda_at"].get(half)})
+        lam = np.array([r["lambda"] for r in rows])
+        conv = np.array([abs(r["lambda"] - r["lambda_half"]) for r in rows if r["lambda_half"] is not None])
+
+        def pick(ramp, rows=rows):
+            return next(r for r in rows if r["ramp"] == ramp and r["q2d0"] == -0.09 and r["q2ddot0"] == 0.0)
+
+        cfg = apply_overrides(get_preset("manipulator", "default"), ov)
+        c = cfg.reference
+        longs = {}
+        for lab, ramp in (("default_start", 3.0), ("ramp0_start", 0.0)) if long_duration > 0 else ():
+            b = lyapunov_benettin(apply_overrides(cfg, [f"reference.ramp={ramp!r}"]), duration=long_duration,
+                                  dt=dt, n_dirs=long_dirs)
+            longs[lab] = {"lambda": b["lambda"], "stderr": b["stderr_blocks"], "duration": long_duration,
+                          "n_dirs": len(b["lambda_per_direction"]), "ramp": ramp}
+        out["variants"][name] = {
+            "overrides": ov, "rows": rows, "median": float(np.median(lam)),
+            "q25": float(np.quantile(lam, 0.25)), "q75": float(np.quantile(lam, 0.75)),
+            "min": float(lam.min()), "max": float(lam.max()), "frac_positive": float(np.mean(lam > positive)),
+            "n": int(lam.size), "median_abs_change_from_half": float(np.median(conv)) if conv.size else None,
+            "default_start_short": pick(3.0) if 3.0 in ramps and -0.09 in q2d0 else None,
+            **longs,
+            "rk4_unstable": bool(c.q2d_friction == "tanh" and c.q2d_friction_eps < rk4_stable_eps(cfg, dt)),
+        }
+        v = out["variants"][name]
+        print(f"{name}: median {v['median']:+.4f} IQR [{v['q25']:+.4f}, {v['q75']:+.4f}] "
+              f"range [{v['min']:+.4f}, {v['max']:+.4f}] frac>{positive:.4f} {v['frac_positive']:.2f} "
+              f"(n = {v['n']}; median |lambda(T) - lambda(T/2)| {v['median_abs_change_from_half']:.4f})"
+              + "".join(f"; {k} {d['lambda']:+.4f} +- {_fmt_se(d['stderr'])}" for k, d in longs.items()),
+              flush=True)
+    return out
 
 
 def fit_growth(t, d, *, t_lo: float, d_hi: float, d_lo: float = 0.0):
@@ -192,6 +337,31 @@ def zero_dynamics_along(t, q1, q1dot, q1ddot, x0: float, cfg: RunConfig) -> np.n
     for k in range(zd.n):
         zd.advance(k, k + 1, X, V)
         out[k + 1] = X[0]
+    return out
+
+
+def friction_law_vs_plant(*, duration: float = 60.0, times=(10.0, 20.0, 40.0, 60.0), laws=None,
+                          timestep: float = 1e-3) -> dict:
+    """Which friction law makes eq 51 follow MuJoCo's elbow: MuJoCo's arm with the shoulder on
+    q1d (a stiff PD, no law) and tau_d2 at the elbow, and eq 51 driven by the q1 MuJoCo measured
+    (:func:`zero_dynamics_along`) from the same start, per law; max |q2_51 - q2_MuJoCo| up to
+    each of ``times``, MuJoCo and eq 51 both at ``timestep``. What is left with the best law is
+    the two integrators' own error (MuJoCo holds qfrc_applied over a step: first order in dt)."""
+    from umsnn_mj.crosscheck.friction import reference_motion_states
+    from umsnn_mj.sim.presets import get_preset
+
+    laws = laws or {"sgn": ["reference.q2d_friction=sgn"], "no friction": ["reference.q2d_friction=none"],
+                    **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
+                       for e in (1e-3, 1e-4, 2e-5, 1e-5)}}
+    t, q, qd = reference_motion_states(duration=duration, timestep=timestep)
+    dt = float(t[1] - t[0])
+    qdd1 = np.gradient(qd[:, 0], dt)
+    out = {"duration": duration, "timestep": timestep, "times": [a for a in times if a <= duration], "laws": {}}
+    for name, ov in laws.items():
+        cfg = apply_overrides(get_preset("manipulator"), ov)
+        q2 = zero_dynamics_along(t, q[:, 0], qd[:, 0], qdd1, float(q[0, 1]), cfg)
+        err = np.abs(q2 - q[:, 1])
+        out["laws"][name] = {f"{a:g}": float(err[t <= a + 1e-9].max()) for a in out["times"]}
     return out
 
 
@@ -362,7 +532,7 @@ def run_case(case: dict) -> dict:
     cfg = perturbed(apply_overrides(get_preset(case["plant"], case["preset"]), case["overrides"]),
                     case["eps"], case.get("where", "reference"))
     t0 = time.perf_counter()
-    r = simulate(cfg, keep=True)
+    r = simulate(cfg, keep=case.get("keep", True))  # an int n keeps every n-th step (thinned)
     red = reduce_rollout(r, every=case.get("every", 1.0), settle=case.get("settle", 10.0))
     red["summary"]["wall_s"] = time.perf_counter() - t0
     red["case"] = case
@@ -428,8 +598,8 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "departure", "torque", "candidates", "robust", "cart",
-                                       "steer", "mechanism", "figure"))
+    ap.add_argument("what", choices=("zero", "ablation", "friction", "lawfit", "matched", "departure", "torque",
+                                       "candidates", "robust", "cart", "steer", "mechanism", "figure"))
     ap.add_argument("--candidate", default="tau_n_max40+wrap", choices=sorted(CANDIDATES),
                     help="for 'robust': a CANDIDATES name (default: the default preset's)")
     ap.add_argument("--out", required=True, type=Path)
@@ -456,8 +626,9 @@ def main(argv=None) -> int:
                   f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
                   flush=True)
         (a.out / "benettin.json").write_text(json.dumps(res, indent=1))
-        # sensitivity of the estimate (1 ms): d0, renormalisation interval, the terms of eq 51, and
-        # a neutral linear case (q1d constant, no friction) that shows the estimator's floor
+        # sensitivity of the estimate (1 ms, the default start only): d0, renormalisation interval,
+        # the terms of eq 51 (their spread over starts: the "ablation" command), and a neutral
+        # linear case (q1d constant, no friction) that shows the estimator's floor
         base = get_preset("manipulator", "default")
         variants = {
             "d0=1e-6": (base, dict(d0=1e-6)), "renorm=10 s": (base, dict(renorm=10.0)),
@@ -475,6 +646,40 @@ def main(argv=None) -> int:
             var[name] = {"lambda": b["lambda"], "stderr_blocks": b["stderr_blocks"]}
             print(f"{name}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s", flush=True)
         (a.out / "benettin_variants.json").write_text(json.dumps(var, indent=1))
+        return 0
+    if a.what == "ablation":  # eq 51's variants over many starts
+        res = ablation(duration=a.duration or 1000.0)
+        (a.out / "ablation.json").write_text(json.dumps(res, indent=1))
+        return 0
+    if a.what == "friction":  # the law MuJoCo's frictionloss applies on the elbow
+        from umsnn_mj.crosscheck.friction import passive_joint_friction
+
+        r = passive_joint_friction()
+        (a.out / "passive_friction.json").write_text(json.dumps(r, indent=1))
+        for k in ("reversal", "sticking", "reference"):
+            d = r[k]
+            print(f"{k}: rms(f + c2 sgn v) = {d['rms_sgn']:.2e}, best tanh eps = {d['eps_best']:.2g} rad/s "
+                  f"(rms {d['rms_tanh_best']:.2e}), slope in |f| < c2/2 as eps: {d['eps_slope_median']:.2g} rad/s",
+                  flush=True)
+        return 0
+    if a.what == "lawfit":  # eq 51 per friction law against MuJoCo's elbow along q1d
+        res = {}
+        for dt in (1e-3, 2.5e-4):
+            r = res[f"{dt:g}"] = friction_law_vs_plant(duration=a.duration or 60.0, timestep=dt)
+            for name, e in r["laws"].items():
+                print(f"dt {dt:g}, {name}: max |q2_51 - q2_MuJoCo| "
+                      + ", ".join(f"{v:.2e} (<= {k} s)" for k, v in e.items()), flush=True)
+        (a.out / "friction_law_vs_plant.json").write_text(json.dumps(res, indent=1))
+        return 0
+    if a.what == "matched":  # the hour with q2d's friction sgn (as printed) and tanh of the fitted width
+        dur = a.duration or 3600.0
+        eps_f = matched_friction_eps(a.out)
+        laws = {"sgn": ["reference.q2d_friction=sgn"],
+                f"tanh{eps_f:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={eps_f!r}"]}
+        cases = [dict(name=f"matched_{law}_{lab}", plant="manipulator", preset="default",
+                      overrides=[f"sim.duration={dur}", *ov, *a.overrides], eps=e, where=where, keep=100)
+                 for law, ov in laws.items() for lab, e, where in MATCHED_STARTS]
+        run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "departure":  # |q2 - q2d| for eps 1e-9..1e-3, two time steps, both placements
         dur = a.duration or 600.0
@@ -532,6 +737,25 @@ def main(argv=None) -> int:
     make_figures(a.out)
     print(write_tables(a.out))
     return 0
+
+
+# The starts of the "matched" hour runs (label, eps, where): on q2d, the plant 1e-5 either side
+# (the same q2d(t)), and the reference 1e-3 either side (another q2d(t) each).
+MATCHED_STARTS = [("eps0", 0.0, "reference"), ("plant_p1e-5", 1e-5, "plant"), ("plant_m1e-5", -1e-5, "plant"),
+                  ("ref_p1e-3", 1e-3, "reference"), ("ref_m1e-3", -1e-3, "reference")]
+
+
+def matched_friction_eps(out: Path) -> float:
+    """The tanh width that fits the force reading of MuJoCo's elbow friction along the reference
+    (the "reference" motion of :func:`~umsnn_mj.crosscheck.friction.passive_joint_friction`), to
+    one digit; measured once and kept in ``out``/passive_friction.json. (The trajectory test,
+    :func:`friction_law_vs_plant`, finds sgn closer to MuJoCo's passive joint.)"""
+    f = Path(out) / "passive_friction.json"
+    if not f.exists():
+        from umsnn_mj.crosscheck.friction import passive_joint_friction
+
+        f.write_text(json.dumps(passive_joint_friction(), indent=1))
+    return float(f"{json.loads(f.read_text())['reference']['eps_best']:.1g}")
 
 
 # The printed law: the default preset with its two long-horizon switches off.

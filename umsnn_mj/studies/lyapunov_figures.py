@@ -228,10 +228,37 @@ def _cart(out: Path, files: list) -> None:
     files.append(path)
 
 
+def _matched(out: Path, files: list) -> None:
+    """The hour with q2d's friction sgn and tanh (matched_* runs): |q2 - q2d| raw and wrapped,
+    sampled each second, and q2, q2d themselves."""
+    cs = sorted((load_case(f) for f in glob.glob(str(out / "matched_*.json"))), key=lambda d: d["case"]["name"])
+    if not cs:
+        return
+    path = out / "matched.png"
+    with _figure(path, 2, 1, figsize=(9, 6), sharex=True) as (_, axes):
+        for d in cs:
+            s = d["series"]
+            name = d["case"]["name"].removeprefix("matched_")
+            ls = "-" if name.startswith("sgn") else "--"
+            w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
+            axes[0].semilogy(s["t"], np.maximum(w, 1e-6), ls, lw=0.7, label=name)
+            if name.endswith("eps0"):
+                axes[1].plot(s["t"], s["q2d"], ls, lw=1.0, label=f"q2d, {name}")
+                axes[1].plot(s["t"], s["q2"], ls, lw=0.6, alpha=0.6, label=f"q2, {name}")
+        axes[0].set_ylabel("wrapped abs(q2 - q2d) (rad)")
+        axes[0].set_title("default arm, 1 h: q2d's friction sgn (solid) and tanh of the fitted width (dashed)",
+                          fontsize=9)
+        axes[0].legend(fontsize=7, ncol=2)
+        axes[1].set_ylabel("rad")
+        axes[1].set_xlabel("t (s)")
+        axes[1].legend(fontsize=7, ncol=2)
+    files.append(path)
+
+
 def make_figures(out: Path, *, q2_candidate: str = "tau_n_max40+wrap") -> list[Path]:
     out = Path(out)
     files: list[Path] = []
-    for f in (_departure, _lyapunov, _torque, _candidates, _cart):
+    for f in (_departure, _lyapunov, _torque, _candidates, _cart, _matched):
         f(out, files)
     _q2_hour(out, files, q2_candidate)
     for p in files:
@@ -379,6 +406,9 @@ def write_tables(out: Path) -> Path:
              torque_table(out), "\n## Candidates\n", candidate_table(out),
              "\n## Robustness of chosen candidates\n", robust_table(out),
              "\n## q2 over the hour\n", hour_q2_table(out), "\n", plant_separation_table(out),
+             "\n## The exponent of eq 51 over variants and starts\n", ablation_table(out),
+             "\n## The passive joint's friction in MuJoCo\n", friction_tables(out),
+             "\n## The hour with q2d's friction sgn and tanh of the fitted width\n", matched_table(out),
              "\n## Cart\n", cart_table(out)]
     path = out / "TABLES.md"
     path.write_text("\n".join(parts) + "\n")
@@ -489,3 +519,90 @@ def hour_q2_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
                      f"{np.abs(s['q2d'] - b['q2d']).max():.3g} | {s['q2'][-1]:.1f} | {s['q2d'][-1]:.1f} | "
                      f"{np.median(w[late]):.2g} | {w[late].max():.2g} | {np.mean(w[late] < 0.01):.2f} |")
     return "\n".join(lines)
+
+
+def matched_table(out: Path) -> str:
+    """The hour of the default arm with q2d's friction as printed (sgn) and as tanh of the width
+    fitted to the force reading of MuJoCo's elbow: per law and start, the first t at which |q2 - q2d|
+    (max per second, raw) exceeds 0.05 and 1 rad, its value at a few times, and the wrapped
+    error over the last 1000 s; then how far the two q2d(t) (and the two plants' q2) are apart."""
+    cs = sorted((load_case(f) for f in glob.glob(str(out / "matched_*.json"))), key=lambda d: d["case"]["name"])
+    if not cs:
+        return ""
+    lines = ["default preset, 1 h; q2d's Coulomb term per reference.q2d_friction (tanh: the width fitted "
+             "to the force reading of MuJoCo's elbow along the reference, `friction` command)\n",
+             "| run | first t, abs(q2 - q2d) > 0.05 rad | > 1 rad | " + " | ".join(f"{t} s" for t in HOUR_TIMES)
+             + " | wrapped, t > 2600 s: median | fraction < 0.01 rad | wrapped < 0.01 rad from |",
+             "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 3)]
+
+    def first(t, x, lim):
+        i = np.nonzero(x > lim)[0]
+        return f"{t[i[0]]:.0f} s" if len(i) else "never"
+
+    for d in cs:
+        s = d["series"]
+        t, e = s["t"], s["q2err"]
+        w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
+        late = t > (2600.0 if t[-1] > 2600.0 else 0.72 * t[-1])
+        cells = [_fmt(e[np.searchsorted(t, t_)]) if t_ <= t[-1] else "-" for t_ in HOUR_TIMES]
+        over = np.nonzero(w >= 0.01)[0]
+        settled = "never" if len(over) and over[-1] == len(w) - 1 else (f"{t[over[-1] + 1]:.0f} s" if len(over) else "start")
+        lines.append(f"| {d['case']['name'].removeprefix('matched_')} | {first(t, e, 0.05)} | {first(t, e, 1.0)} | "
+                     + " | ".join(cells) + f" | {np.median(w[late]):.2g} | {np.mean(w[late] < 0.01):.2f} | {settled} |")
+    by = {d["case"]["name"]: d["series"] for d in cs}
+    pairs = [(n, n.replace("matched_sgn_", "matched_tanh", 1)) for n in by if n.startswith("matched_sgn_")]
+    for a, _ in pairs:
+        b = next((m for m in by if m.startswith("matched_tanh") and m.endswith(a.removeprefix("matched_sgn"))), None)
+        if b is None:
+            continue
+        n = min(len(by[a]["t"]), len(by[b]["t"]))
+        dq2d = np.abs(by[a]["q2d"][:n] - by[b]["q2d"][:n])
+        dq2 = np.abs(by[a]["q2"][:n] - by[b]["q2"][:n])
+        t = by[a]["t"][:n]
+        lines.append(f"\n{a.removeprefix('matched_sgn_')}: sgn against tanh, max abs(q2d_sgn - q2d_tanh) "
+                     f"{dq2d[t <= 100].max():.2g} rad up to 100 s, {dq2d.max():.3g} over the hour; "
+                     f"the plants' q2: {dq2[t <= 100].max():.2g} / {dq2.max():.3g} rad")
+    return "\n".join(lines)
+
+
+def friction_tables(out: Path) -> str:
+    """The elbow's friction in MuJoCo (``friction`` command) against sgn and tanh, and eq 51 per
+    friction law against MuJoCo's passive joint along q1d (``lawfit`` command)."""
+    lines = []
+    f = out / "passive_friction.json"
+    if f.exists():
+        r = json.loads(f.read_text())
+        grid = np.array([float(e) for e in r["reference"]["rms_tanh"]])
+        show = [grid[np.argmin(np.abs(np.log(grid / e)))] for e in (1e-3, 1e-4, 2e-5, 1e-5, 1e-6)]
+        lines += [f"MuJoCo's elbow friction (frictionloss c2 = {r['c2']:g} N m, timestep {r['timestep']:g} s, "
+                  f"{r['duration']:g} s per motion): RMS of f - (-c2 law(v)) in N m over every step\n",
+                  "| motion | sgn | none | " + " | ".join(f"tanh {e:.2g}" for e in show)
+                  + " | best tanh eps (rad/s) | max abs(v) with abs(f) < c2/2 (rad/s) | c2 abs(v)/abs(f) there, median |",
+                  "|---|---|---|" + "---|" * (len(show) + 3)]
+        for k in ("reversal", "sticking", "reference"):
+            d = r[k]
+            rt = {float(e): v for e, v in d["rms_tanh"].items()}
+            lines.append(f"| {k}: {r.get('motions', {}).get(k, '')} | {d['rms_sgn']:.2e} | {d['rms_none']:.2e} | "
+                         + " | ".join(f"{rt[e]:.2e}" for e in show)
+                         + f" | {d['eps_best']:.2g} | {_fmt(d['band_max_abs_v'])} | {_fmt(d['eps_slope_median'])} |")
+    f = out / "friction_law_vs_plant.json"
+    if f.exists():
+        res = json.loads(f.read_text())
+        for dt, r in res.items():
+            lines += [f"\neq 51 driven by MuJoCo's measured q1 against MuJoCo's q2 (shoulder on q1d, tau_d2, "
+                      f"no law), timestep {dt} s: max abs(q2_51 - q2_MuJoCo) (rad) up to t\n",
+                      "| q2d friction | " + " | ".join(f"{a:g} s" for a in r["times"]) + " |",
+                      "|---|" + "---|" * len(r["times"])]
+            for name, e in r["laws"].items():
+                lines.append(f"| {name} | " + " | ".join(f"{v:.2e}" for v in e.values()) + " |")
+    return "\n".join(lines)
+
+
+def ablation_table(out: Path) -> str:
+    """The ablation of eq 51 (``ablation`` command), as the report shows it."""
+    f = out / "ablation.json"
+    if not f.exists():
+        return ""
+    from umsnn_mj.viz.report import ablation_lines
+
+    return "\n".join(ablation_lines(json.loads(f.read_text())))
