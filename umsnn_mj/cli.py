@@ -125,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("render", help="render a run log to an mp4 video (headless)")
     p.add_argument("log", help="path to log.mcap")
     p.add_argument("-o", "--output", default=None, help="video path (default: video.mp4 beside the log)")
+    p.add_argument("--force", action="store_true", help="overwrite the video if it exists (else: refused)")
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
@@ -138,6 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="the paper's figures from one or several logs of one plant")
     p.add_argument("logs", nargs="+", help="log.mcap paths (overlaid)")
     p.add_argument("-o", "--out", default=None, help="output folder (default: figures/ beside the first log)")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite figures of the same names in the folder (else: refused)")
     p.add_argument("--label", action="append", default=None, help="legend label per log (repeat)")
     p.add_argument("--format", dest="formats", action="append", default=None,
                    help="png, pdf or svg (repeat; default png and pdf)")
@@ -157,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the plant (default: both, as <name>-<plant>.json)")
     p.add_argument("-o", "--output", default="foxglove-layout.json",
                    help="layout file (with both plants: <stem>-<plant>.json beside it)")
+    p.add_argument("--force", action="store_true", help="overwrite the layout file(s) if they exist "
+                                                        "(else: refused)")
 
     p = sub.add_parser("pictures", help="the README's images from fresh runs (a frame of each "
                                         "plant, the tracking and travel figures)")
@@ -180,24 +185,57 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from umsnn_mj.errors import raise_on_signals, signal_exit_code, signame_of
+
+    old = raise_on_signals()  # SIGTERM, SIGHUP: stop as Ctrl-C does (data kept, 143 / 129)
     try:
         return _dispatch(args)
     except UmsnnError as exc:
         print(f"umsnn-mj {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"umsnn-mj {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(f"umsnn-mj {args.command}: stopped by {signame_of(exc)}", file=sys.stderr)
+        return signal_exit_code(exc)
+    except OSError as exc:
+        text = _os_error_line(exc)
+        if text is None:
+            raise
+        print(f"umsnn-mj {args.command}: error: {text}", file=sys.stderr)
+        return 2
+    finally:
+        import signal
+
+        for name, h in old.items():
+            signal.signal(getattr(signal, name), h)
+
+
+def _os_error_line(exc: OSError) -> str | None:
+    """One line for a file-system error a user can fix (full disk, read-only, a file where a
+    folder belongs, ...), naming the path; None for anything else (a bug: its traceback)."""
+    import errno
+
+    from umsnn_mj.errors import os_error_text
+
+    fixable = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR,
+               errno.EISDIR, errno.EEXIST, errno.ENOENT, errno.EFBIG, errno.ENAMETOOLONG}
+    if exc.errno not in fixable:
+        return None
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{os_error_text(exc)}; choose another path or free the disk, then rerun"
 
 
 def _dispatch(args) -> int:
     if args.command == "crosscheck":
         from umsnn_mj.crosscheck import crosscheck_cli
-
         from umsnn_mj.plants import get_plant
 
         for name in args.plant:
             get_plant(name)
+        _check_seed(args.seed)
+        if args.json:  # checked before the work, not after it
+            from umsnn_mj.errors import check_output_file
+
+            check_output_file(args.json, force=True, what="--json file")
         return crosscheck_cli(plants=args.plant or list(PLANT_NAMES), json_path=args.json,
                               n_states=args.states, seed=args.seed)
     if args.command == "run":
@@ -218,7 +256,15 @@ def _dispatch(args) -> int:
                        live=live)
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
+        from umsnn_mj.errors import ConfigError
 
+        for flag, v in (("--steps", args.steps), ("--sweep-rollouts", args.sweep_rollouts)):
+            if v < 1:
+                raise ConfigError(f"{flag} {v}: an integer >= 1")
+        for flag, v in (("--long-arm", args.long_arm), ("--long-cart", args.long_cart),
+                        ("--sweep-duration", args.sweep_duration)):
+            if not (v > 0):
+                raise ConfigError(f"{flag} {v:g}: a positive number of seconds")
         rc = bench_cli(steps=args.steps, plain=args.plain, processes=not args.no_runs,
                        long={"manipulator": args.long_arm, "vibro-cart": args.long_cart})
         if not args.no_sweep:
@@ -235,7 +281,14 @@ def _dispatch(args) -> int:
     if args.command == "robustness":
         from umsnn_mj.studies.robustness import robustness_cli
 
-        laws = [x.strip() for x in args.laws.split(",") if x.strip()] if args.laws else None
+        laws = None
+        if args.laws is not None:
+            laws = [x.strip() for x in args.laws.split(",")]
+            if not all(laws):
+                from umsnn_mj.errors import ConfigError
+
+                raise ConfigError(f"--laws {args.laws!r}: a comma-separated list of law names "
+                                  "(paper, theorem1, pd, computed-torque), none empty")
         return robustness_cli(plant=args.plant, laws=laws, quick=args.quick, backend=args.backend,
                               address=args.address, workers=args.workers, out=args.out,
                               progress=not args.no_progress, duration=args.duration, seeds=args.seeds)
@@ -246,10 +299,13 @@ def _dispatch(args) -> int:
     if args.command == "render":
         from pathlib import Path
 
+        from umsnn_mj.errors import check_output_file
         from umsnn_mj.viz.video import format_render_stats, render_log
 
-        log = _read_whole_log(args.log, args.allow_partial)
         out = args.output or str(Path(args.log).with_name("video.mp4"))
+        check_output_file(out, force=args.force, what="video")
+        log = _read_whole_log(args.log, args.allow_partial)
+        _check_frames(log, args.fps)
         stats = render_log(log, out, fps=args.fps, width=args.width, height=args.height,
                            camera=args.camera, fast=args.quality == "fast",
                            progress=not args.no_progress)
@@ -258,10 +314,13 @@ def _dispatch(args) -> int:
     if args.command == "plot":
         from pathlib import Path
 
+        from umsnn_mj.errors import check_output_dir
         from umsnn_mj.viz.figures import plot_logs
 
-        logs = [_read_whole_log(p, args.allow_partial) for p in args.logs]
         out = args.out or str(Path(args.logs[0]).with_name("figures"))
+        check_output_dir(out, what="figure folder")
+        logs = [_read_whole_log(p, args.allow_partial) for p in args.logs]
+        _check_figures(logs, Path(out), args.formats or ("png", "pdf"), args.force)
         written = plot_logs(logs, out, formats=tuple(args.formats or ("png", "pdf")),
                             labels=args.label)
         for w in written:
@@ -275,12 +334,16 @@ def _dispatch(args) -> int:
     if args.command == "layout":
         from pathlib import Path
 
+        from umsnn_mj.errors import check_output_file
         from umsnn_mj.viz.layout import write_layout
 
         out = Path(args.output)
         plants = [args.plant] if args.plant else list(PLANT_NAMES)
-        for plant in plants:
-            path = out if len(plants) == 1 else out.with_name(f"{out.stem}-{plant}{out.suffix or '.json'}")
+        paths = [out if len(plants) == 1 else out.with_name(f"{out.stem}-{plant}{out.suffix or '.json'}")
+                 for plant in plants]
+        for path in paths:
+            check_output_file(path, force=args.force, what="layout")
+        for plant, path in zip(plants, paths):
             print(write_layout(path, plant))
         return 0
     if args.command == "pictures":
@@ -296,6 +359,13 @@ def _dispatch(args) -> int:
     raise AssertionError(args.command)
 
 
+def _check_seed(seed) -> None:
+    from umsnn_mj.errors import ConfigError
+
+    if seed is not None and not (0 <= seed < 2**32):
+        raise ConfigError(f"--seed {seed}: an integer in [0, 2**32)")
+
+
 def _read_whole_log(path, allow_partial: bool):
     """read_log, refusing a truncated log (a killed run) unless the user accepts it."""
     from umsnn_mj.errors import LogError
@@ -306,7 +376,76 @@ def _read_whole_log(path, allow_partial: bool):
         n = len(log.topics.get("/state", {}).get("t", ()))
         raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {n} whole "
                        f"steps: pass --allow-partial to use them")
+    check_log_plant(log)
     return log
+
+
+def check_log_plant(log) -> None:
+    """Refuse (LogError) a log whose metadata names one plant while its attached MJCF is
+    another's (a relabelled or edited log would otherwise be drawn as the wrong plant)."""
+    import mujoco
+
+    from umsnn_mj.errors import LogError, ModelError
+    from umsnn_mj.plants import get_plant
+
+    xmls = {k: v for k, v in log.attachments.items() if k.endswith(".xml")}
+    if not xmls or log.plant not in PLANT_NAMES:
+        return
+    name, xml = next(iter(xmls.items()))
+    try:
+        model = mujoco.MjModel.from_xml_string(xml.decode("utf-8", "replace"))
+    except ValueError:
+        raise LogError(f"log {log.path}: its attached MJCF {name} does not compile") from None
+    try:
+        get_plant(log.plant).addresses(model)
+    except ModelError as exc:
+        others = [p for p in PLANT_NAMES if p != log.plant]
+        fits = []
+        for other in others:
+            try:
+                get_plant(other).addresses(model)
+                fits.append(other)
+            except ModelError:
+                pass
+        what = f"it is a {fits[0]} model" if fits else "not this plant's model"
+        raise LogError(f"log {log.path} says plant {log.plant} but its attached MJCF {name} is "
+                       f"{what} ({exc}): the log was relabelled or edited; use the log as written"
+                       ) from None
+
+
+MAX_FRAMES = 1_000_000  # a video of more frames (9 h at 30 fps) is refused before rendering
+
+
+def _check_frames(log, fps: float) -> None:
+    from umsnn_mj.errors import ConfigError
+
+    if not (fps > 0):
+        raise ConfigError(f"--fps {fps:g}: a positive number of frames per second")
+    t = log.topics.get("/state", {}).get("t", ())
+    span = float(t[-1] - t[0]) if len(t) else 0.0
+    n = int(span * fps) + 1
+    if n > MAX_FRAMES:
+        raise ConfigError(f"--fps {fps:g} over the log's {span:g} s is {n} frames, more than the "
+                          f"limit of {MAX_FRAMES}: use a lower --fps")
+
+
+def _check_figures(logs, out, formats, force: bool) -> None:
+    """Refuse figure files that exist in ``out`` (the names plot_logs writes) unless ``force``."""
+    from umsnn_mj.errors import ConfigError
+    from umsnn_mj.viz.figures import figure_specs
+
+    if force or not out.is_dir() or not logs:
+        return
+    try:
+        specs = figure_specs(logs[0].plant)
+    except UmsnnError:  # an unknown plant: plot_logs says so in its own words
+        return
+    for spec in specs:
+        for fmt in formats:
+            p = out / f"{spec.stem}.{str(fmt).lower().lstrip('.')}"
+            if p.exists():
+                raise ConfigError(f"figure {p} exists: choose another -o or pass --force to "
+                                  "overwrite the figures")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -80,6 +80,9 @@ BALL_RTOL = 1e-9  # relative tolerance of "tr(W^T W) = W_N" in the projection's 
 Z10 = tuple[float, float, float, float, float, float, float, float, float, float]  # one per z entry
 
 
+MAX_NODES = 100_000  # RBF nodes at most (about 10 MB of state; each step costs O(n_nodes))
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Gains and switches of the adaptive NN law. Defaults: the paper's manipulator gains."""
@@ -150,8 +153,8 @@ class ControllerConfig:
             raise ConfigError("controller.eta0 and controller.g_model must be finite")
         if self.n < 1:
             raise ConfigError(f"controller.n = {self.n!r}: must be an integer >= 1")
-        if self.n_nodes < 1:
-            raise ConfigError(f"controller.n_nodes = {self.n_nodes!r}: must be >= 1")
+        if not 1 <= self.n_nodes <= MAX_NODES:  # memory and step time grow with it
+            raise ConfigError(f"controller.n_nodes = {self.n_nodes!r}: must be in [1, {MAX_NODES}]")
         if self.rbf_layout not in rbf.LAYOUTS:
             raise ConfigError(f"controller.rbf_layout = {self.rbf_layout!r}: "
                               f"allowed {', '.join(rbf.LAYOUTS)}")

@@ -90,7 +90,8 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
             out[f"max_{nm}"] = float(np.max(np.abs(ej[m])))
         else:
             out[f"rms_{nm}"] = out[f"iae_{nm}"] = out[f"max_{nm}"] = None
-        out[f"settling_time_{nm}"] = _settling_time(t, ej, band) if len(t) else None
+        # a diverged run did not settle, whatever its last samples did before it left
+        out[f"settling_time_{nm}"] = _settling_time(t, ej, band) if len(t) and not diverged else None
     finite = tau[np.isfinite(tau)]
     out["tau_min"] = float(finite.min()) if len(finite) else None
     out["tau_max"] = float(finite.max()) if len(finite) else None
@@ -200,7 +201,7 @@ class OnlineMetrics:
             else:
                 out[f"rms_{nm}"] = out[f"iae_{nm}"] = out[f"max_{nm}"] = None
             last = self.last_out[j]
-            if not n:
+            if not n or diverged:  # a diverged run did not settle
                 settle = None
             elif last < 0:
                 settle = self.t_first

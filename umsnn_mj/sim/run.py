@@ -26,6 +26,7 @@ import datetime as _dt
 import errno
 import functools
 import json
+import math
 import os
 import shutil
 import signal
@@ -35,13 +36,12 @@ from pathlib import Path
 
 import numpy as np
 
-from umsnn_mj.errors import ConfigError, UmsnnError
+from umsnn_mj.errors import SIGNAL_EXIT, ConfigError, Interrupted, UmsnnError, signame_of
 from umsnn_mj.sim.config import RunConfig
 from umsnn_mj.sim.runner import Rollout, Simulation, build_model, n_control_steps, topic_views
 
 SUFFIX_PARTIAL = ".partial"
 SUFFIX_INCOMPLETE = ".incomplete"
-SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143, "SIGHUP": 129}  # 128 + the signal's number
 
 
 class RunStoppedError(UmsnnError):
@@ -107,12 +107,37 @@ def _scene_job(scene, rows, cols, writer) -> None:
     write(writer, scene.on_chunk(rows[:, 0], q, q_d))
 
 
-def sampling(cfg: RunConfig) -> dict:
-    """How the log samples the run (stored in its config metadata as ``sampling``)."""
+def sampling(cfg: RunConfig, requested=None) -> dict:
+    """How the log samples the run (stored in its config metadata as ``sampling``);
+    ``requested``: the rate asked for, when :func:`used_log_rate` replaced it."""
     dt = cfg.sim.control_period
     stride = cfg.log.stride(dt)
     return {"stride": stride, "rate_hz": 1.0 / (stride * dt), "control_period": dt,
-            "requested_rate_hz": cfg.log.rate_hz}
+            "requested_rate_hz": cfg.log.rate_hz if requested is None else requested}
+
+
+def used_log_rate(cfg: RunConfig) -> tuple[RunConfig, float | None]:
+    """(cfg with ``log.rate_hz`` set to the rate the log will have, the rate asked for or
+    None if they agree): the log keeps every stride-th control step, so a rate that is not
+    the control rate over an integer is rounded to the nearest that is (1e9 Hz with a 1 ms
+    control period: every step, 1000 Hz). config.json then says what was used."""
+    import dataclasses
+
+    asked = cfg.log.rate_hz
+    if asked == "full":
+        return cfg, None
+    used = sampling(cfg)["rate_hz"]
+    if math.isclose(used, asked, rel_tol=1e-12):
+        return cfg, None
+    return dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, rate_hz=used)), asked
+
+
+def check_steps(cfg: RunConfig) -> None:
+    """Refuse (ConfigError) a run of zero control steps (nothing would be measured)."""
+    if n_control_steps(cfg) < 1:
+        raise ConfigError(f"sim.duration = {cfg.sim.duration:g} s is shorter than half a control "
+                          f"period ({cfg.sim.control_period:g} s): no control step would run; use "
+                          "a longer --duration")
 
 
 def log_bytes_per_sample(n_alpha: int) -> int:
@@ -171,7 +196,7 @@ def status_record(rollout: Rollout, t: float) -> dict:
 def _describe(exc: BaseException) -> tuple[str, str]:
     """(stopped_by, one-line message) for an exception that ended a run."""
     if isinstance(exc, KeyboardInterrupt):
-        return "SIGINT", "interrupted"
+        return signame_of(exc), f"stopped by {signame_of(exc)}"
     if isinstance(exc, MemoryError):
         return "MemoryError", "out of memory (MemoryError)"
     if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -184,7 +209,7 @@ def _describe(exc: BaseException) -> tuple[str, str]:
 
 def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | None = None,
                     progress: bool = False, stop=None, sinks=(), background: bool = True,
-                    sim: Simulation | None = None, live=None) -> Rollout:
+                    sim: Simulation | None = None, live=None, requested_rate=None) -> Rollout:
     """Simulate ``cfg`` with its log written to ``path`` (MCAP, every ``log.rate_hz`` sample):
     metadata ``config`` (the resolved config, flat, plus package versions and ``sampling``),
     the MJCF attached, the 3D scene for Foxglove (``log.scene``: /tf at ``log.scene_rate_hz``,
@@ -194,14 +219,15 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
     The log is written on a background thread (``background=False``: in the loop). Whatever
     ends the run (its end, a divergence, ``stop()``, an exception), the log is finished and
     valid; an exception is raised again afterwards, with ``.rollout`` (the steps done) and
-    ``.stopped_by`` attached."""
+    ``.stopped_by`` attached. A ``stop()`` request that comes during the last chunk is
+    honoured too: the run is then marked stopped by it, not finished."""
     from umsnn_mj.log import LogWriter
     from umsnn_mj.log.writer import BackgroundWriter
 
     if model is None or xml is None:
         model, xml = build_model(cfg, return_xml=True)
     sim = sim if sim is not None else Simulation(cfg, model=model)
-    meta = {**cfg.to_dict(), "versions": versions(), "sampling": sampling(cfg)}
+    meta = {**cfg.to_dict(), "versions": versions(), "sampling": sampling(cfg, requested_rate)}
     writer = LogWriter(str(path), n_alpha=len(cfg.params.alpha()), config=meta,
                        attachments={f"{cfg.plant}.xml": xml.encode()})
     scene = None
@@ -216,6 +242,7 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
     try:
         rollout = sim.run(sinks=[log_sink(out, stride, scene=scene, live=live), *sinks],
                           progress=progress, stop=stop)
+        rollout = late_stop(sim, rollout, stop)
         if background:
             out.drain()
             if out.error is not None:
@@ -234,6 +261,33 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
 
 
 # --- stopping on signals ---------------------------------------------------------------------
+
+def late_stop(sim: Simulation, rollout: Rollout, stop) -> Rollout:
+    """``rollout``, marked stopped if ``stop()`` asked for it after the loop's last check (a
+    signal during the last chunk): the request is never dropped."""
+    if stop is None or rollout.stopped_by is not None:
+        return rollout
+    reason = stop()
+    return sim.result(stopped_by=reason) if reason else rollout
+
+
+def interruptible_sleep(stop, *, slice_s: float = 0.05):
+    """A ``sleep(seconds)`` that raises :class:`Interrupted` as soon as ``stop()`` names a
+    signal (a paced --live --realtime run then stops within ``slice_s``, not at the end of
+    its chunk)."""
+    def sleep(seconds: float) -> None:
+        end = time.perf_counter() + seconds
+        while True:
+            reason = stop()
+            if reason:
+                raise Interrupted(reason)
+            left = end - time.perf_counter()
+            if left <= 0:
+                return
+            time.sleep(min(left, slice_s))
+
+    return sleep
+
 
 class StopFlag:
     """``stop()`` for :meth:`Simulation.run`: the name of the first signal received, or None."""
@@ -334,24 +388,31 @@ def process_age() -> float | None:
         return None
 
 
-def start_live(cfg: RunConfig, model, *, port: int = 8765, realtime: bool = False):
-    """The LiveServer of a ``--live`` run (its scene posed from the run's model)."""
+def start_live(cfg: RunConfig, model, *, port: int = 8765, realtime: bool = False, stop=None):
+    """The LiveServer of a ``--live`` run (its scene posed from the run's model); with
+    ``stop``, its pacing sleeps stop as soon as ``stop()`` names a signal."""
     from umsnn_mj.live import LiveServer
     from umsnn_mj.log.scene import SceneStream
 
     scene = SceneStream(model, cfg.plant, rate_hz=cfg.log.scene_rate_hz) if cfg.log.scene else None
-    return LiveServer(port=port, realtime=realtime, scene=scene, n_alpha=len(cfg.params.alpha()))
+    kw = {"sleep": interruptible_sleep(stop)} if stop is not None else {}
+    return LiveServer(port=port, realtime=realtime, scene=scene, n_alpha=len(cfg.params.alpha()),
+                      **kw)
 
 
 def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool = True,
-               log: bool = True, stop=None, live: dict | None = None) -> tuple[Path, Rollout, dict]:
+               log: bool = True, stop=None, live: dict | None = None,
+               requested_rate=None) -> tuple[Path, Rollout, dict]:
     """Simulate ``cfg`` into a run directory (see the module docstring); returns
     (dir, rollout, metrics). A run stopped by ``stop()`` returns normally (its dir is
     ``.incomplete``); one stopped by an exception raises :class:`RunStoppedError` (or the
     exception itself, if it is a bug) after its data is kept. ``live``: options of
-    :func:`start_live` (port, realtime) to serve the run to Foxglove while it goes."""
+    :func:`start_live` (port, realtime) to serve the run to Foxglove while it goes.
+    ``requested_rate``: the log rate asked for, when :func:`used_log_rate` replaced it (kept
+    beside the used one in config.json and the log)."""
     t_start = time.time()
     age = process_age()
+    check_steps(cfg)
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
     check_out(run_dir)
     model, xml = build_model(cfg, return_xml=True)  # bad MJCF fails here, before any output
@@ -360,20 +421,21 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
     if live is not None:
         if not log:
             raise ConfigError("--live needs the log (the live view serves the logged samples)")
-        server = start_live(cfg, model, **live)  # a busy port fails here, before any output
+        server = start_live(cfg, model, stop=stop, **live)  # a busy port fails here, before any output
         import sys
 
         print(f"live: {server.url}  (Foxglove: open a connection to it; {server.app_url()})",
               file=sys.stderr)
     try:
         return _run_in_dir(cfg, run_dir, model, xml, sim, progress=progress, log=log, stop=stop,
-                           live=server, t_start=t_start, age=age)
+                           live=server, t_start=t_start, age=age, requested_rate=requested_rate)
     finally:
         if server is not None:
             server.close()
 
 
-def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age):
+def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age,
+                requested_rate=None):
     partial = run_dir.with_name(run_dir.name + SUFFIX_PARTIAL)
     created = _make_dir(partial)
     if log:
@@ -384,12 +446,16 @@ def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_s
             raise
     error = None
     try:
-        _write_json(partial / "config.json", cfg.to_dict())
+        stored = cfg.to_dict()
+        if requested_rate is not None:
+            stored["requested"] = {"log.rate_hz": requested_rate}
+        _write_json(partial / "config.json", stored)
         if log:
             rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml,
-                                      progress=progress, stop=stop, sim=sim, live=live)
+                                      progress=progress, stop=stop, sim=sim, live=live,
+                                      requested_rate=requested_rate)
         else:
-            rollout = sim.run(progress=progress, stop=stop)
+            rollout = late_stop(sim, sim.run(progress=progress, stop=stop), stop)
     except BaseException as exc:  # noqa: BLE001 - the data is kept, then the error reported
         error = exc
         rollout = getattr(exc, "rollout", None) or sim.result(stopped_by=_describe(exc)[0],
@@ -412,8 +478,8 @@ def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_s
             last = f"; the log (whole chunks) is in {final}"
         msg = (f"run stopped at t = {sim.t:.4g} s: {text}{last}" + ("; " + "; ".join(notes) if notes else ""))
         err = RunStoppedError(msg)
-        if stopped_by == "SIGINT":
-            err.exit_code = SIGNAL_EXIT["SIGINT"]
+        if stopped_by in SIGNAL_EXIT:
+            err.exit_code = SIGNAL_EXIT[stopped_by]
         err.rollout, err.run_dir = rollout, final
         raise err from None
     return final, rollout, metrics
@@ -465,8 +531,14 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, l
     from umsnn_mj.sim.metrics import claims_table
 
     cfg = resolve_config(plant, preset, overrides, duration=duration, seed=seed, log_rate=log_rate)
+    cfg, requested = used_log_rate(cfg)
+    if requested is not None:
+        print(f"umsnn-mj run: log.rate_hz {requested:g} is not the control rate over an integer: "
+              f"the log keeps {cfg.log.rate_hz:g} Hz (stored so in config.json, the request beside "
+              "it)", file=sys.stderr)
     with stop_on_signals() as flag:
-        run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag, live=live)
+        run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag, live=live,
+                                               requested_rate=requested)
     rows = claims_table(metrics, cfg.plant)
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)

@@ -298,10 +298,23 @@ def write_outputs(card: dict, out: Path) -> list[Path]:
     return files
 
 
+def warning(ran: float, full: float) -> str:
+    return (f"**Warning: rollouts of {ran:g} s, shorter than the task's {full:g} s; the criteria "
+            "judge the shorter runs, so these scores are not the task's.**")
+
+
 def markdown(card: dict) -> str:
     laws = list(card["laws"])
     fams = list(card["families"])
-    lines = [f"### {card['plant']}: robustness scorecard", "",
+    ran = card.get("duration")
+    full = card.get("task_duration")
+    head = []
+    if ran is not None:
+        head = [f"Rollouts of {ran:g} s each."]
+        if full is not None and ran < full:
+            head = [warning(ran, full)]
+        head.append("")
+    lines = [f"### {card['plant']}: robustness scorecard", "", *head,
              f"Task: {card['task']}. A cell is the fraction of the rollouts at the family's "
              "non-zero levels that succeeded"
              + (f" ({card['seeds']} seeds per level of a stochastic family, {card['rollouts']} rollouts)."
@@ -324,6 +337,28 @@ def markdown(card: dict) -> str:
     return "\n".join(lines)
 
 
+def claim_root(root: Path, plant: str) -> None:
+    """Make ``root`` this plant's scorecard folder, or refuse with one line: accepted are a
+    new or empty folder and one holding this plant's scorecard or scorecard sweep."""
+    from umsnn_mj.errors import check_output_dir, os_error_text
+
+    check_output_dir(root, what="robustness folder")
+    if root.is_dir() and any(root.iterdir()):
+        own = False
+        for f, key in ((root / "scorecard.json", "plant"), (root / "sweep" / "manifest.json", "study")):
+            try:
+                own = own or json.loads(f.read_text()).get(key) in (plant, f"robustness-{plant}")
+            except (OSError, ValueError, AttributeError):
+                pass
+        if not own:
+            raise ConfigError(f"{root} is not empty and holds no {plant} robustness study: "
+                              "choose another --out (a new or empty folder)")
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create {root}: {os_error_text(exc)}; choose another --out") from None
+
+
 def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str = "local",
                    address=None, workers=None, out=None, progress: bool = True,
                    duration: float | None = None, seeds: int | None = None) -> int:
@@ -334,13 +369,18 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     from umsnn_mj.studies.sweep import read_manifest, result_rows, run_sweep
 
     get_plant(plant)
+    if laws is not None and not laws:
+        raise ConfigError("laws: an empty list; name at least one of " + ", ".join(LAWS[plant]))
     laws = list(laws or LAWS[plant])
+    if duration is not None and not (isinstance(duration, (int, float)) and duration > 0):
+        raise ConfigError(f"--duration {duration!r}: a positive number of seconds")
     root = Path(out) if out else Path("runs/robustness") / plant
     if quick:
         root = root.with_name(root.name + "-quick") if out is None else root
-    root.mkdir(parents=True, exist_ok=True)
     spec, rows = build_spec(plant, laws, quick=quick, out=root / "sweep", duration=duration, seeds=seeds)
-    run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress)
+    claim_root(root, plant)
+    run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress,
+              study=f"robustness-{plant}")
     man = read_manifest(root / "sweep")
     by_index = {r["index"]: r for r in result_rows(root / "sweep", man)}
     results = [by_index[i] for i in range(len(rows))]
@@ -350,7 +390,14 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     card["seeds"] = n_seeds(quick=quick, seeds=seeds)
     card["rollouts"] = len(rows)
     card["distinct_rollouts"] = len({j["key"] for j in man["jobs"]})
+    card["duration"] = spec.duration
+    card["task_duration"] = TASKS[plant]["duration"]
     for p in write_outputs(card, root):
         print(p)
     print(markdown(card))
+    if spec.duration < TASKS[plant]["duration"]:
+        import sys
+
+        print(f"umsnn-mj robustness: warning: {warning(spec.duration, TASKS[plant]['duration'])}"
+              .replace("**", ""), file=sys.stderr)
     return 0

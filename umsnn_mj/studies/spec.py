@@ -97,6 +97,7 @@ TOP_FIELDS = ("name", "plant", "preset", "duration", "metrics", "objective", "lo
 SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "perturb", "model_error_pct")
 DIST_FIELDS = ("low", "high", "log", "choices", "mean", "sigma")
 MC_DIST_FIELDS = DIST_FIELDS + ("pct",)
+MAX_ROWS = 1_000_000  # rollouts one spec may expand to (checked before any config is built)
 RANDOM_TAG, MC_TAG = 0, 1  # second word of the draw seed, so [random] and [monte_carlo] differ
 
 
@@ -378,9 +379,12 @@ def load_spec(path: str | Path, *, changes: dict | None = None) -> Spec:
     (``{"duration": 0.3, "monte_carlo.n": 4, "out": "/tmp/x"}``)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read spec {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"spec {path} is not UTF-8 text (byte {exc.start}): save it as UTF-8 "
+                          "TOML") from None
     return parse_spec(text, source=path.name, default_name=path.stem, changes=changes)
 
 
@@ -623,6 +627,12 @@ def expand(spec: Spec) -> list[Job]:
     if spec._jobs is not None:
         return list(spec._jobs)
     grid_keys = list(spec.grid)
+    n_rows = len(spec.variants) * math.prod(len(spec.grid[k]) for k in grid_keys) * \
+        (spec.random.n if spec.random else 1) * (spec.monte_carlo.n if spec.monte_carlo else 1)
+    if n_rows > MAX_ROWS:
+        raise ConfigError(f"{spec.source}: the spec expands to {n_rows} rollouts, more than the "
+                          f"limit of {MAX_ROWS}: use fewer grid values, draws or variants (or "
+                          "split it into several specs)")
     points = list(itertools.product(*(spec.grid[k] for k in grid_keys)))
     rnd = [(j, spec.random.draw(j)) for j in range(spec.random.n)] if spec.random else [(None, {})]
     mc = [(i, spec.monte_carlo.draw(i)) for i in range(spec.monte_carlo.n)] \

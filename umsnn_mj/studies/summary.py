@@ -236,16 +236,26 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
     crows = [[i + 1, c["variant"], *[c["params"][k] for k in pkeys], c["n"],
               f"{100 * c['success']:.0f} %", c["mean"]] + ([c["worst"]] if mc else [])
              for i, c in enumerate(cands[:TOP])]
-    lines += ["", f"## Best candidates (top {min(TOP, len(cands))} of {len(cands)})", ""]
-    lines += _md_table(header, crows)
+    ranked = any(math.isfinite(c["mean"]) for c in cands)
+    if ranked:
+        lines += ["", f"## Best candidates (top {min(TOP, len(cands))} of {len(cands)})", ""]
+        lines += _md_table(header, crows)
+    else:
+        unranked = (f"no candidate ranked: the objective `{man['objective']}` is n/a in every "
+                    "rollout that did not diverge (choose an objective the runs reach, e.g. one "
+                    "of the metrics above)")
+        lines += ["", "## Best candidates", "", unranked[0].upper() + unranked[1:] + "."]
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in files]
     files.append(sdir / "summary.md")
     files[-1].write_text("\n".join(lines) + "\n")
     if echo:
         print(f"sweep {man['name']}: {len(rows)} of {n_total} rollouts, {n_div} diverged")
         _print_table(["variant", "rollouts", "did not diverge", "success rate"], srows)
-        print(f"best candidates by {man['objective']}:")
-        _print_table(header, crows)
+        if ranked:
+            print(f"best candidates by {man['objective']}:")
+            _print_table(header, crows)
+        else:
+            print(unranked)
     return files
 
 

@@ -29,6 +29,7 @@ package installed (``pip install 'umsnn-mj[ray]'``).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import math
@@ -42,7 +43,10 @@ from pathlib import Path
 from umsnn_mj.errors import ConfigError, UmsnnError
 from umsnn_mj.studies.spec import Job, Spec, expand, load_spec
 
-WALL_COLUMNS = ("wall_time_s",)  # differ between runs of the same spec; all others do not
+WALL_COLUMNS = ("wall_time_s",)
+# results.csv's own columns: a varying key of the same name (a variant's ``seed``) is one of them
+FIXED_COLUMNS = ("index", "variant", "random_draw", "mc_draw", "seed", "key", "diverged", "reason",
+                 *WALL_COLUMNS)  # differ between runs of the same spec; all others do not
 ROW_VERSION = 1
 
 
@@ -109,15 +113,36 @@ def _start_method() -> str:
     return "spawn"
 
 
-def _worker_init(cfg=None) -> None:
-    """Pool workers leave Ctrl-C to the parent, which stops them; a 2-step rollout of
-    ``cfg`` loads the compiled closed loop (numba), so that cost is paid at pool start and
-    not by the first rollout's wall time."""
+def _worker_init(cfg=None, parent: int | None = None) -> None:
+    """Pool workers leave SIGINT, SIGTERM and SIGHUP to the parent, which kills them; they die
+    with the parent (Linux: PR_SET_PDEATHSIG), so a ``kill -9`` of the sweep leaves no worker
+    holding its folder. A 2-step rollout of ``cfg`` loads the compiled closed loop (numba), so
+    that cost is paid at pool start and not by the first rollout's wall time."""
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    _die_with_parent(parent)
     if cfg is not None:
         _warm_up(cfg)
+
+
+def _die_with_parent(parent: int | None) -> None:
+    """Ask the kernel for SIGKILL when the parent dies (Linux prctl); if the parent is already
+    gone (it died before this call), exit now."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+        return
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)
 
 
 def _warm_up(cfg) -> int:
@@ -134,12 +159,19 @@ def _warm_up(cfg) -> int:
 # --- the results folder ----------------------------------------------------------------------
 
 def _write_atomic(path: Path, data: bytes) -> None:
+    """Write ``path`` whole or not at all: a temporary file beside it, fsync, os.replace (the
+    temporary file is removed if anything fails, a full disk included)."""
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def _write_json(path: Path, obj) -> None:
@@ -173,33 +205,71 @@ def _clean_tmp(out: Path) -> None:
                     p.unlink(missing_ok=True)
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 class _Lock:
-    """An exclusive lock on ``<out>/.lock`` (released by the OS when the process dies)."""
+    """An exclusive lock on ``<out>/.lock`` (released by the OS when the process dies), which
+    holds the owner's pid. A lock still held while its owner is gone (held by orphans of a
+    killed sweep, e.g. pool workers of an older version) is taken over with a notice: the
+    lock file is replaced by a new one, which this process locks."""
 
     def __init__(self, out: Path):
         self.path = out / ".lock"
         self.f = None
 
-    def __enter__(self):
-        self.f = open(self.path, "a")
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not POSIX
-            return self
+    def _try(self) -> int:
+        """0 if locked; else the owner's pid (-1 if the file does not say)."""
+        import fcntl
+
+        self.f = open(self.path, "a+")  # noqa: SIM115 - held until __exit__
         try:
             fcntl.flock(self.f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
+            self.f.seek(0)
+            owner = self.f.read().strip()
             self.f.close()
-            raise SweepError(f"another sweep is writing {self.path.parent}; wait for it or "
-                             "choose another --out") from None
+            self.f = None
+            return int(owner) if owner.isdigit() else -1
+        self.f.seek(0)
+        self.f.truncate()
+        self.f.write(f"{os.getpid()}\n")
+        self.f.flush()
+        return 0
+
+    def __enter__(self):
+        try:
+            import fcntl  # noqa: F401
+        except ImportError:  # pragma: no cover - not POSIX
+            self.f = open(self.path, "a")
+            return self
+        owner = self._try()
+        if owner > 0 and not _pid_alive(owner):
+            print(f"sweep: {self.path} was held for process {owner}, which is gone; taking "
+                  "it over", file=sys.stderr)
+            self.path.unlink(missing_ok=True)
+            owner = self._try()
+        if owner:
+            who = f" (process {owner})" if owner > 0 else ""
+            raise SweepError(f"another sweep{who} is writing {self.path.parent}; wait for it or "
+                             "choose another --out")
         return self
 
     def __exit__(self, *exc):
-        self.f.close()
+        if self.f is not None:
+            self.f.close()
 
 
-def _manifest(spec: Spec, jobs: list[Job]) -> dict:
+def _manifest(spec: Spec, jobs: list[Job], study: str | None = None) -> dict:
     return {"name": spec.name, "plant": spec.plant, "source": spec.source, "spec": spec.raw,
+            "spec_id": spec_id(spec), "study": study,
             "metrics": list(spec.metrics), "objective": spec.objective, "logs": spec.logs,
             "varying": spec.varying, "grid": list(spec.grid),
             "random": list(spec.random.dists) if spec.random else [],
@@ -210,12 +280,83 @@ def _manifest(spec: Spec, jobs: list[Job]) -> dict:
                       "seed": j.config.seed} for j in jobs]}
 
 
+MANIFEST_KEYS = ("name", "metrics", "varying", "random", "monte_carlo", "jobs")
+
+
 def read_manifest(out: str | Path) -> dict:
     p = Path(out) / "manifest.json"
     try:
-        return json.loads(p.read_text())
+        man = json.loads(p.read_text())
     except (OSError, ValueError):
         raise ConfigError(f"{p}: missing or unreadable; is {out} a sweep folder?") from None
+    missing = [k for k in MANIFEST_KEYS if not isinstance(man, dict) or k not in man]
+    if missing:
+        raise ConfigError(f"{p}: not a sweep manifest (no {', '.join(missing)}); is {out} a "
+                          "sweep folder?")
+    bad = [j for j in man["jobs"] if not isinstance(j, dict) or not {"index", "key", "variant",
+                                                                    "params", "seed"} <= set(j)]
+    if not isinstance(man["jobs"], list) or bad:
+        raise ConfigError(f"{p}: its jobs are not a list of rows with index, key, variant, "
+                          "params and seed; is it a sweep manifest?")
+    return man
+
+
+def spec_id(spec: Spec) -> str:
+    """What makes two specs the same study: the sha256 of the spec as parsed (its TOML
+    values, with the command line's changes applied), without its ``out``."""
+    import hashlib
+
+    raw = {k: v for k, v in spec.raw.items() if k != "out"}
+    text = json.dumps(raw, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+OWN_ENTRIES = {".lock", "rows", "logs"}  # a folder holding only these (empty) is a fresh sweep's
+
+
+def claim_folder(out: Path, spec: Spec, *, study: str | None = None) -> None:
+    """Make ``out`` this sweep's folder, or refuse with one line (ConfigError).
+
+    Accepted: a folder that does not exist (created here), an empty one, one left by a sweep
+    killed before its manifest (only .lock, rows/, logs/, empty), and one whose manifest is
+    this study's: the same spec (:func:`spec_id`), or with ``study`` given (a study that
+    extends its own plan, e.g. robustness with more seeds), a manifest of the same
+    ``study``. Anything else (a file, a user's folder, another spec's sweep) is refused."""
+    from umsnn_mj.errors import check_output_dir, os_error_text
+
+    check_output_dir(out, what="sweep folder")
+    if out.exists():
+        entries = {p.name: p for p in out.iterdir()}
+        man = out / "manifest.json"
+        if man.is_file():
+            try:
+                old = json.loads(man.read_text())
+            except (OSError, ValueError):
+                old = None
+            if not isinstance(old, dict) or "jobs" not in old:
+                raise ConfigError(f"{out} holds a manifest.json that is not a sweep's: choose "
+                                  "another --out")
+            same = (old.get("study") == study) if study is not None else \
+                (old.get("spec_id") == spec_id(spec) if "spec_id" in old else
+                 {k: v for k, v in (old.get("spec") or {}).items() if k != "out"}
+                 == {k: v for k, v in spec.raw.items() if k != "out"})
+            if not same:
+                raise ConfigError(f"{out} holds the sweep of another spec ({old.get('name')!r}, "
+                                  f"{len(old['jobs'])} rows): choose another --out, or rerun that "
+                                  "spec to resume it")
+        elif entries:
+            own = set(entries) <= OWN_ENTRIES and all(
+                not p.is_dir() or not any(p.iterdir()) for p in entries.values())
+            if not own:
+                raise ConfigError(f"{out} is not empty and is not a sweep folder (no "
+                                  "manifest.json): choose another --out (a new or empty folder)")
+    try:
+        (out / "rows").mkdir(parents=True, exist_ok=True)
+        if spec.logs:
+            (out / "logs").mkdir(exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the sweep folder {out}: {os_error_text(exc)}; choose "
+                          "another --out") from None
 
 
 def _cell(v):
@@ -238,7 +379,7 @@ def result_rows(out: str | Path, manifest: dict | None = None) -> list[dict]:
         if r is None:
             continue
         row = {"index": j["index"], "variant": j["variant"]}
-        row.update(j["params"])
+        row.update({k: v for k, v in j["params"].items() if k not in FIXED_COLUMNS})
         if man["random"]:
             row["random_draw"] = j["random_draw"]
         if man["monte_carlo"]:
@@ -259,12 +400,13 @@ def consolidate(out: str | Path) -> dict:
     out = Path(out)
     man = read_manifest(out)
     rows = result_rows(out, man)
-    cols = ["index", "variant", *man["varying"]]
+    cols = ["index", "variant", *(k for k in man["varying"] if k not in FIXED_COLUMNS)]
     if man["random"]:
         cols.append("random_draw")
     if man["monte_carlo"]:
         cols.append("mc_draw")
-    cols += ["seed", "key", "diverged", "reason", *man["metrics"], *WALL_COLUMNS]
+    cols += ["seed", "key", "diverged", "reason",
+             *(m for m in man["metrics"] if m not in FIXED_COLUMNS), *WALL_COLUMNS]
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
@@ -285,8 +427,12 @@ def consolidate(out: str | Path) -> dict:
                 vals = [None if v is None else float(v) for v in vals]
             data[c] = vals
         tmp = out / f"results.parquet.{os.getpid()}.tmp"
-        pq.write_table(pa.table(data), tmp)
-        os.replace(tmp, out / "results.parquet")
+        try:
+            pq.write_table(pa.table(data), tmp)
+            os.replace(tmp, out / "results.parquet")
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
     keys = {j["key"] for j in man["jobs"]}
     done = {r["key"] for r in rows}
     status = {"rows_total": len(man["jobs"]), "rows_finished": len(rows),
@@ -309,7 +455,7 @@ def _local(jobs: list[Job], *, out: Path, logs: bool, workers: int,
         _warm_up(jobs[0].config)
     ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
                              initializer=_worker_init,
-                             initargs=(None if method == "fork" else jobs[0].config,))
+                             initargs=(None if method == "fork" else jobs[0].config, os.getpid()))
     pending: dict = {}
     todo = iter(jobs)
 
@@ -331,9 +477,12 @@ def _local(jobs: list[Job], *, out: Path, logs: bool, workers: int,
                     on_error(job, exc)
             submit(2 * workers - len(pending))
     except BaseException:
-        for p in list((getattr(ex, "_processes", None) or {}).values()):
-            p.terminate()  # do not wait for the running rollouts
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        for p in procs:
+            p.kill()  # do not wait for the running rollouts (workers ignore SIGTERM)
         ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.join(timeout=1.0)  # reaped: no zombie, no worker left holding the folder
         raise
     ex.shutdown(wait=True)
 
@@ -400,13 +549,19 @@ def _unique(jobs: Iterable[Job]) -> list[Job]:
 
 def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str | None = None,
               workers: int | None = None, progress: bool = True, out: str | Path | None = None,
-              stats: dict | None = None) -> Path:
+              stats: dict | None = None, study: str | None = None) -> Path:
     """Run every unfinished rollout of ``spec``; returns the path of results.csv.
 
     ``spec``: a :class:`Spec` or the path of a TOML spec. ``backend``: "local" (process pool
     of ``workers`` processes, default os.cpu_count()) or "ray" (``address`` of a cluster, or
     None for a local Ray with ``workers`` CPUs, or the Ray this process already initialised).
     ``out`` overrides the spec's folder. ``stats``, if given, receives counts and timings.
+    ``study``: the name of a study that may extend its own plan in the same folder (see
+    :func:`claim_folder`); without it, only the same spec resumes a folder.
+
+    The previous results.csv and status.json stay until the new ones replace them (written
+    beside, then renamed), whatever stops this run. A full disk ends the sweep with one line
+    (SweepError) and leaves no temporary file; rerun to resume.
     """
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
@@ -417,14 +572,36 @@ def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str |
     t_start = time.perf_counter()
     jobs = expand(spec)  # every config built and checked before anything runs or is written
     out = Path(out) if out is not None else spec.out
-    (out / "rows").mkdir(parents=True, exist_ok=True)
-    if spec.logs:
-        (out / "logs").mkdir(exist_ok=True)
+    claim_folder(out, spec, study=study)
+    try:
+        return _run_in(out, spec, jobs, backend=backend, address=address, workers=workers,
+                       progress=progress, stats=stats, study=study, t_start=t_start)
+    except OSError as exc:
+        from umsnn_mj.errors import os_error_text
+
+        if exc.errno is None:
+            raise
+        done = (stats or {}).get("rows_finished")
+        kept = f"; {done} rows kept" if done is not None else ""
+        raise SweepError(f"sweep {spec.name} stopped: {exc.filename or out}: {os_error_text(exc)}"
+                         f"{kept}; free space (or fix the folder) and rerun the same command to "
+                         "resume") from None
+
+
+def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers, progress, stats,
+            study, t_start) -> Path:
     with _Lock(out):
         _clean_tmp(out)
-        for name in ("results.csv", "results.parquet", "status.json"):
-            (out / name).unlink(missing_ok=True)  # stale until consolidated again
-        _write_json(out / "manifest.json", _manifest(spec, jobs))
+        for p in out.glob("*.tmp"):  # results/status/manifest temporaries of a killed run
+            p.unlink(missing_ok=True)
+        manifest = _manifest(spec, jobs, study)
+        try:
+            same = json.loads((out / "manifest.json").read_text()) == json.loads(
+                json.dumps(manifest, sort_keys=True, allow_nan=False, default=str))
+        except (OSError, ValueError):
+            same = False
+        if not same:
+            _write_json(out / "manifest.json", manifest)
         unique = _unique(jobs)
         todo = [j for j in unique if not _is_finished(out, j.key, spec.logs)]
         n_skip = len(unique) - len(todo)
@@ -474,21 +651,37 @@ def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str |
                 else:
                     _ray(todo, address=address, logs=spec.logs, workers=workers,
                          on_result=on_result, on_error=on_error)
-        finally:
-            t_end = time.perf_counter()
-            if bar is not None:
-                bar.close()
-            status = consolidate(out)
-            if stats is not None:
-                stats.update(counters, skipped=n_skip, ran=len(todo), workers=n_workers,
-                             backend=backend, total_s=t_end - t_start, run_s=t_end - t_run,
-                             errors=len(errors), **status)
+        except BaseException:
+            _finish(out, bar, stats, counters, quiet=True)
+            raise
+        t_end = time.perf_counter()
+        status = _finish(out, bar, stats, counters)
+        if stats is not None:
+            stats.update(counters, skipped=n_skip, ran=len(todo), workers=n_workers,
+                         backend=backend, total_s=t_end - t_start, run_s=t_end - t_run,
+                         errors=len(errors), **status)
     if errors:
         job, exc = errors[0]
         raise SweepError(f"{len(errors)} of {len(todo)} rollouts raised (first: rollout "
                          f"{job.index}, variant {job.variant}, {job.params}: "
                          f"{type(exc).__name__}: {exc})".replace("\n", " "))
     return out / "results.csv"
+
+
+def _finish(out: Path, bar, stats, counters, *, quiet: bool = False) -> dict:
+    """Close the bar and consolidate. After another exception (``quiet``), a consolidation
+    that fails too (a full disk) leaves the previous table in place and says nothing more."""
+    if bar is not None:
+        bar.close()
+    try:
+        status = consolidate(out)
+    except (OSError, KeyboardInterrupt):
+        if not quiet:
+            raise
+        return {}
+    if stats is not None:
+        stats.update(status)
+    return status
 
 
 # --- the CLI's functions ---------------------------------------------------------------------
@@ -503,10 +696,12 @@ def sweep_cli(spec_path, *, backend: str = "local", address: str | None = None,
     try:
         path = run_sweep(spec, backend=backend, address=address, workers=workers,
                          progress=progress, out=out, stats=stats)
-    except KeyboardInterrupt:
-        print(f"sweep {spec.name}: interrupted with {stats.get('rows_finished', '?')} of "
-              f"{stats.get('rows_total', '?')} rows finished; rerun the same command to resume",
-              file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        from umsnn_mj.errors import signame_of
+
+        print(f"sweep {spec.name}: stopped by {signame_of(exc)} with "
+              f"{stats.get('rows_finished', '?')} of {stats.get('rows_total', '?')} rows finished; "
+              "rerun the same command to resume", file=sys.stderr)
         raise
     print(f"sweep {spec.name}: {stats['rows_finished']} rows ({stats['ran']} run, "
           f"{stats['skipped']} already finished, {stats['diverged']} diverged) in "
