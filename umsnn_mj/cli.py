@@ -185,16 +185,29 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    from umsnn_mj.errors import raise_on_signals, signal_exit_code, signame_of
+    from umsnn_mj.errors import (
+        SIGNAL_EXIT,
+        raise_on_signals,
+        signal_exit_code,
+        signame_of,
+    )
 
     old = raise_on_signals()  # SIGTERM, SIGHUP: stop as Ctrl-C does (data kept, 143 / 129)
+    stopped = set(SIGNAL_EXIT.values())
     try:
-        return _dispatch(args)
+        rc = _dispatch(args)
+        if argv is None and rc in stopped:
+            _exit_now(rc)
+        return rc
     except UmsnnError as exc:
         print(f"umsnn-mj {args.command}: error: {exc}", file=sys.stderr)
+        if argv is None and exc.exit_code in stopped:
+            _exit_now(exc.exit_code)
         return exc.exit_code
     except KeyboardInterrupt as exc:
         print(f"umsnn-mj {args.command}: stopped by {signame_of(exc)}", file=sys.stderr)
+        if argv is None:  # the command line: everything is written; exit now, not after the
+            _exit_now(signal_exit_code(exc))  # interpreter's teardown (over a second here)
         return signal_exit_code(exc)
     except OSError as exc:
         text = _os_error_line(exc)
@@ -207,6 +220,17 @@ def main(argv: list[str] | None = None) -> int:
 
         for name, h in old.items():
             signal.signal(getattr(signal, name), h)
+
+
+def _exit_now(code: int) -> None:
+    import os
+
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def _os_error_line(exc: OSError) -> str | None:

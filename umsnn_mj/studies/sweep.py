@@ -392,8 +392,10 @@ def result_rows(out: str | Path, manifest: dict | None = None) -> list[dict]:
     return rows
 
 
-def consolidate(out: str | Path) -> dict:
-    """Write results.csv (+ results.parquet) and status.json from the finished rows."""
+def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
+    """Write results.csv (+ results.parquet) and status.json from the finished rows. Without
+    ``parquet`` (a sweep stopping on a signal, which must exit at once), a results.parquet
+    that no longer matches the table is removed; the next consolidation writes it again."""
     import csv
     import io
 
@@ -414,6 +416,9 @@ def consolidate(out: str | Path) -> dict:
         w.writerow({k: _cell(r.get(k)) for k in cols})
     _write_atomic(out / "results.csv", buf.getvalue().encode())
     try:
+        if not parquet:
+            (out / "results.parquet").unlink(missing_ok=True)
+            raise ImportError
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
@@ -674,7 +679,7 @@ def _finish(out: Path, bar, stats, counters, *, quiet: bool = False) -> dict:
     if bar is not None:
         bar.close()
     try:
-        status = consolidate(out)
+        status = consolidate(out, parquet=not quiet)
     except (OSError, KeyboardInterrupt):
         if not quiet:
             raise

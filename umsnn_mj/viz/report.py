@@ -93,22 +93,76 @@ def _horizon(plant: str, horizon: str, quick: bool) -> list[str]:
     return extra + (LONG_LOG if horizon == "long" else [])
 
 
+LEDGER = "report-runs.json"  # the run folders this report created: the only ones it may replace
+
+
+def _read_ledger(root: Path) -> set[str]:
+    try:
+        names = json.loads((root / LEDGER).read_text()).get("created", [])
+    except (OSError, ValueError, AttributeError):
+        return set()
+    return {str(n) for n in names if isinstance(n, str) and "/" not in n and n not in ("", ".", "..")}
+
+
+def _write_ledger(root: Path, names: set[str]) -> None:
+    tmp = root / f"{LEDGER}.tmp"
+    tmp.write_text(json.dumps({"created": sorted(names)}, indent=1) + "\n")
+    os.replace(tmp, root / LEDGER)
+
+
+def claim_root(root: Path) -> None:
+    """Make ``root`` the report's folder, or refuse with one line (ConfigError): accepted are
+    a new or empty folder and one that holds a report (its ledger, or REPORT.md)."""
+    from umsnn_mj.errors import ConfigError, check_output_dir, os_error_text
+
+    check_output_dir(root, what="report folder")
+    if root.is_dir() and any(root.iterdir()) and not (
+            (root / LEDGER).is_file() or (root / "REPORT.md").is_file()):
+        raise ConfigError(f"{root} is not empty and holds no report: choose another --out "
+                          "(a new or empty folder, or an earlier report's)")
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the report folder {root}: {os_error_text(exc)}; choose "
+                          "another --out") from None
+
+
 def _ensure(run: ReportRun, root: Path, progress: bool) -> Path:
-    """Run unless root/name holds a finished run of exactly this config; return its log path."""
+    """Reuse a finished run of exactly this config (root/name, or a name beside it), else run
+    it; return its log path. Only a folder the report created (its ledger) is replaced when
+    stale; any other folder in the way (a user's run, their notes) is left as it is and the
+    run goes beside it under a new name (``<name>-2``, ``-3``, ...)."""
+    import itertools
     import shutil
 
     from umsnn_mj.sim.run import SUFFIX_INCOMPLETE, SUFFIX_PARTIAL, resolve_config, run_to_dir
 
     cfg = resolve_config(run.plant, run.preset, run.overrides)
-    d = root / run.name
-    log = d / "log.mcap"
-    if log.is_file() and (d / "config.json").is_file():
-        if json.loads((d / "config.json").read_text()) == cfg.to_dict():
+    owned = _read_ledger(root)
+    for i in itertools.count(1):
+        name = run.name if i == 1 else f"{run.name}-{i}"
+        d = root / name
+        log = d / "log.mcap"
+        try:
+            same = log.is_file() and json.loads((d / "config.json").read_text()) == cfg.to_dict()
+        except (OSError, ValueError):
+            same = False
+        if same:
             return log
-    # the report's own folder: a stale or unfinished run of an earlier report is replaced
-    for stale in (d, d.with_name(d.name + SUFFIX_INCOMPLETE), d.with_name(d.name + SUFFIX_PARTIAL)):
-        if stale.exists():
-            shutil.rmtree(stale)
+        twins = (d, d.with_name(d.name + SUFFIX_INCOMPLETE), d.with_name(d.name + SUFFIX_PARTIAL))
+        if not any(p.exists() for p in twins):
+            break
+        if name in owned:  # the report's own stale or unfinished run: replaced
+            for stale in twins:
+                if stale.is_dir():
+                    shutil.rmtree(stale)
+            break
+        if i == 1:
+            import sys
+
+            print(f"report: {d} holds a folder the report did not create; left as it is, the "
+                  f"{run.name} run goes beside it", file=sys.stderr)
+    _write_ledger(root, owned | {name})  # before the run: a killed run's folder is ours too
     run_to_dir(cfg, out=d, progress=progress)
     return log
 
@@ -236,11 +290,11 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
     from umsnn_mj.viz.figures import plot_logs
 
     root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
+    claim_root(root)
     runs = plan(quick=quick)
-    logs, metrics = {}, {}
+    logs, metrics, paths = {}, {}, {}
     for r in runs:
-        path = _ensure(r, root, progress)
+        path = paths[r.name] = _ensure(r, root, progress)
         log = read_log(path)
         metrics[r.name] = log_metrics(log)
         if r.horizon == "paper":
@@ -254,7 +308,7 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
         figs[plant] += plot_logs([logs[f"{plant}-paper-literal"]], root / "figures" / f"{plant}-literal",
                                  formats=formats, labels=["paper-literal"])
     extras = _extras(root, quick)
-    extras["hour_figure"] = _hour_figure(read_log(root / "manipulator-default-long" / "log.mcap"),
+    extras["hour_figure"] = _hour_figure(read_log(paths["manipulator-default-long"]),
                                          root / "figures" / "manipulator_hour.png")
     extras["figures"].append(extras["hour_figure"])
     text = _markdown(runs, metrics, figs, extras, root, quick)
