@@ -250,12 +250,12 @@ def _os_error_line(exc: OSError) -> str | None:
 
 def _dispatch(args) -> int:
     if args.command == "crosscheck":
+        _check_seed(args.seed)
         from umsnn_mj.crosscheck import crosscheck_cli
         from umsnn_mj.plants import get_plant
 
         for name in args.plant:
             get_plant(name)
-        _check_seed(args.seed)
         if args.json:  # checked before the work, not after it
             from umsnn_mj.errors import check_output_file
 

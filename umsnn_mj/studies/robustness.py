@@ -377,8 +377,8 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     root = Path(out) if out else Path("runs/robustness") / plant
     if quick:
         root = root.with_name(root.name + "-quick") if out is None else root
+    claim_root(root, plant)  # before the plan is built: a folder that is not ours fails at once
     spec, rows = build_spec(plant, laws, quick=quick, out=root / "sweep", duration=duration, seeds=seeds)
-    claim_root(root, plant)
     run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress,
               study=f"robustness-{plant}")
     man = read_manifest(root / "sweep")
@@ -398,6 +398,6 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     if spec.duration < TASKS[plant]["duration"]:
         import sys
 
-        print(f"umsnn-mj robustness: warning: {warning(spec.duration, TASKS[plant]['duration'])}"
+        print(f"umsnn-mj robustness: {warning(spec.duration, TASKS[plant]['duration'])}"
               .replace("**", ""), file=sys.stderr)
     return 0

@@ -721,6 +721,7 @@ def sweep_cli(spec_path, *, backend: str = "local", address: str | None = None,
 
 def summarize_cli(out) -> int:
     """``umsnn-mj summarize OUT``: plots and summary.md of a sweep folder."""
+    read_manifest(out)  # not a sweep folder: one line, before the plotting imports
     from umsnn_mj.studies.summary import summarize
 
     for p in summarize(out):
