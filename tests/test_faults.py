@@ -148,6 +148,34 @@ def test_one_line_errors(tmp_path, capsys, monkeypatch):
     assert time.perf_counter() - t0 < 30  # every refusal comes before any work (loaded CI: slack)
 
 
+def test_user_mjcf_is_checked(tmp_path, capsys):
+    """A user MJCF the run would change or misread silently is refused with one line."""
+    import re
+
+    from umsnn_mj.models import model_path
+
+    xml = model_path("manipulator.xml").read_text()
+    variants = {
+        "noact.xml": (re.sub(r"<actuator>.*?</actuator>", "", xml, flags=re.S), "no actuator"),
+        "dt.xml": (xml.replace('timestep="0.001"', 'timestep="0.002"'), "sets timestep 0.002"),
+        "slide.xml": (xml.replace('name="elbow" type="hinge"', 'name="elbow" type="slide"'),
+                      "'elbow' is a slide joint"),
+        "extra.xml": (xml.replace('<body name="link1" pos="0 0 0">',
+                                  '<body name="link1" pos="0 0 0"><joint name="wobble" '
+                                  'type="slide" axis="0 1 0"/>'), "wobble"),
+    }
+    for name, (text, has) in variants.items():
+        assert text != xml, name
+        (tmp_path / name).write_text(text)
+        _one_line(capsys, "run", "manipulator", "--mjcf", str(tmp_path / name), "--duration", "0.05",
+                  "--out", str(tmp_path / "r"), has=[has])
+    bad = os.fsdecode(bytes(tmp_path / "x") + b"\xff.xml")
+    Path(bad).write_text(xml)
+    _one_line(capsys, "run", "manipulator", "--mjcf", bad, "--out", str(tmp_path / "r"),
+              has=["not UTF-8"])
+    assert not list(tmp_path.glob("r*"))
+
+
 def test_force_overwrites_and_help_says_so(tmp_path, capsys):
     out = tmp_path / "l.json"
     out.write_text("old")

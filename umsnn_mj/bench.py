@@ -125,7 +125,12 @@ def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
                "--no-progress", "--out", out, *extra]
         t0 = time.time()
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=cwd)
-        _, status, usage = os.wait4(p.pid, 0)
+        try:
+            _, status, usage = os.wait4(p.pid, 0)
+        except BaseException:  # a stop signal: the child run goes with the bench
+            p.kill()
+            p.wait()
+            raise
         wall = time.time() - t0
         err = p.stderr.read().decode()
         p.stderr.close()

@@ -266,6 +266,7 @@ def _dispatch(args) -> int:
         from umsnn_mj.sim.run import run_cli
 
         if args.mjcf:
+            _check_mjcf_path(args.mjcf)
             args.overrides.append(f"mjcf={args.mjcf}")
         if args.no_scene:
             args.overrides.append("log.scene=false")
@@ -381,6 +382,20 @@ def _dispatch(args) -> int:
 
         return report_cli(out=args.out, quick=args.quick, progress=not args.no_progress)
     raise AssertionError(args.command)
+
+
+def _check_mjcf_path(path: str) -> None:
+    import os
+
+    from umsnn_mj.errors import ConfigError
+
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ConfigError(f"--mjcf {path.encode('utf-8', 'surrogateescape')!r}: the path is not "
+                          "UTF-8, which MuJoCo cannot open; rename the file") from None
+    if not os.path.isfile(path):
+        raise ConfigError(f"--mjcf {path}: no such file")
 
 
 def _check_seed(seed) -> None:

@@ -22,6 +22,7 @@ it refuses with one line.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 import errno
 import functools
@@ -121,8 +122,6 @@ def used_log_rate(cfg: RunConfig) -> tuple[RunConfig, float | None]:
     None if they agree): the log keeps every stride-th control step, so a rate that is not
     the control rate over an integer is rounded to the nearest that is (1e9 Hz with a 1 ms
     control period: every step, 1000 Hz). config.json then says what was used."""
-    import dataclasses
-
     asked = cfg.log.rate_hz
     if asked == "full":
         return cfg, None
@@ -130,6 +129,51 @@ def used_log_rate(cfg: RunConfig) -> tuple[RunConfig, float | None]:
     if math.isclose(used, asked, rel_tol=1e-12):
         return cfg, None
     return dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, rate_hz=used)), asked
+
+
+def check_user_model(cfg: RunConfig, model) -> None:
+    """Refuse (ModelError / ConfigError, one line) a user MJCF (``cfg.mjcf``) that the run
+    would otherwise change or misread silently: no actuator of the plant's name, a joint the
+    shipped model does not have (it would be neither controlled nor logged), a joint of
+    another type (a slide where a hinge belongs), or a timestep other than sim.timestep
+    (the run would replace it)."""
+    if not cfg.mjcf:
+        return
+    import mujoco
+
+    from umsnn_mj.errors import ModelError
+    from umsnn_mj.plants import get_plant
+
+    plant = get_plant(cfg.plant)
+    path = cfg.mjcf
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator) < 0:
+        raise ModelError(f"MJCF {path} has no actuator named {plant.actuator!r} (the plant's "
+                         "torque input): add it, as in the shipped model")
+    ref = build_model(dataclasses.replace(cfg, mjcf=""))
+
+    def joints(m):
+        return {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j): int(m.jnt_type[j])
+                for j in range(m.njnt)}
+
+    mine, shipped = joints(model), joints(ref)
+    extra = [n or "(unnamed)" for n in mine if n not in shipped]
+    if extra:
+        raise ModelError(f"MJCF {path} has joints the {cfg.plant} plant does not have "
+                         f"({', '.join(extra)}): they would be neither controlled nor logged; "
+                         "remove them")
+    names = {int(v): k for k, v in vars(mujoco.mjtJoint).items() if k.startswith("mjJNT_")}
+    for name, typ in mine.items():
+        if typ != shipped[name]:
+            raise ModelError(f"MJCF {path}: joint {name!r} is a {names.get(typ, typ)[6:].lower()} "
+                             f"joint; the plant's is a {names.get(shipped[name], '')[6:].lower()}")
+    try:
+        raw = mujoco.MjModel.from_xml_path(str(path))
+    except (ValueError, OSError):
+        return  # build_model compiled it; a raw read failing leaves nothing to compare
+    if not math.isclose(raw.opt.timestep, cfg.sim.timestep, rel_tol=1e-9):
+        raise ConfigError(f"MJCF {path} sets timestep {raw.opt.timestep:g} s but the run uses "
+                          f"sim.timestep = {cfg.sim.timestep:g} s: make them agree (--set "
+                          f"sim.timestep={raw.opt.timestep:g}, or edit the MJCF)")
 
 
 def check_steps(cfg: RunConfig) -> None:
@@ -416,6 +460,7 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
     check_out(run_dir)
     model, xml = build_model(cfg, return_xml=True)  # bad MJCF fails here, before any output
+    check_user_model(cfg, model)
     sim = Simulation(cfg, model=model)
     server = None
     if live is not None:
@@ -533,9 +578,9 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, l
     cfg = resolve_config(plant, preset, overrides, duration=duration, seed=seed, log_rate=log_rate)
     cfg, requested = used_log_rate(cfg)
     if requested is not None:
-        print(f"umsnn-mj run: log.rate_hz {requested:g} is not the control rate over an integer: "
-              f"the log keeps {cfg.log.rate_hz:g} Hz (stored so in config.json, the request beside "
-              "it)", file=sys.stderr)
+        print(f"umsnn-mj run: log.rate_hz {requested:g} cannot be kept with a "
+              f"{cfg.sim.control_period:g} s control period: the log keeps {cfg.log.rate_hz:g} Hz "
+              "(so in config.json, the request beside it)", file=sys.stderr)
     with stop_on_signals() as flag:
         run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag, live=live,
                                                requested_rate=requested)
