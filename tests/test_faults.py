@@ -156,7 +156,7 @@ def test_user_mjcf_is_checked(tmp_path, capsys):
 
     xml = model_path("manipulator.xml").read_text()
     variants = {
-        "noact.xml": (re.sub(r"<actuator>.*?</actuator>", "", xml, flags=re.S), "no actuator"),
+        "noact.xml": (re.sub(r"<actuator>.*?</actuator>", "", xml, flags=re.DOTALL), "no actuator"),
         "dt.xml": (xml.replace('timestep="0.001"', 'timestep="0.002"'), "sets timestep 0.002"),
         "slide.xml": (xml.replace('name="elbow" type="hinge"', 'name="elbow" type="slide"'),
                       "'elbow' is a slide joint"),
@@ -438,7 +438,7 @@ def _sweep_cmd(spec: Path, out: Path) -> list[str]:
 
 
 def _stop_sweep_and_resume(tmp_path, sig, rng):
-    spec = _spec_file(tmp_path / f"sig{int(sig)}.toml", name="sig", duration=1.5,
+    spec = _spec_file(tmp_path / f"sig{int(sig)}.toml", name="sig", duration=4.0,
                       k1=[2 + i / 4 for i in range(8)])
     out = tmp_path / "out"
     p = _cli(*_sweep_cmd(spec, out))
@@ -446,7 +446,7 @@ def _stop_sweep_and_resume(tmp_path, sig, rng):
     deadline = time.time() + 60
     while not manifest.exists() and time.time() < deadline and p.poll() is None:
         time.sleep(0.02)
-    time.sleep(rng.uniform(0.0, 3.0))  # anywhere: pool start, rollouts, row writes
+    time.sleep(rng.uniform(0.0, 2.0))  # anywhere: pool start, rollouts, row writes
     t0 = time.time()
     p.send_signal(sig)
     _, err = p.communicate(timeout=30)
@@ -470,13 +470,13 @@ def _stop_sweep_and_resume(tmp_path, sig, rng):
     assert json.loads((out / "status.json").read_text())["complete"] is True
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
 def test_sweep_stopped_at_a_random_point_resumes(tmp_path, sig):
     _stop_sweep_and_resume(tmp_path, sig, random.Random())
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGINT], ids=lambda s: s.name)
 def test_sweep_stopped_by_other_signals_resumes(tmp_path, sig):
     _stop_sweep_and_resume(tmp_path, sig, random.Random())
 
@@ -499,7 +499,7 @@ def test_rerun_killed_keeps_the_previous_table(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
 def test_robustness_stopped_at_a_random_point_resumes(tmp_path, sig):
     args = ["robustness", "manipulator", "--quick", "--laws", "pd", "--duration", "0.5",
             "--seeds", "1", "--out", str(tmp_path / "rob"), "--no-progress", "--workers", "2"]

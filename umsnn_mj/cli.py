@@ -219,7 +219,11 @@ def main(argv: list[str] | None = None) -> int:
         import signal
 
         for name, h in old.items():
-            signal.signal(getattr(signal, name), h)
+            # from the command line the work is over and written: a signal during the
+            # interpreter's teardown changes nothing, so it is not let to kill the process
+            signal.signal(getattr(signal, name), signal.SIG_IGN if argv is None else h)
+        if argv is None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _exit_now(code: int) -> None:

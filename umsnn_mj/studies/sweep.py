@@ -15,8 +15,16 @@ Output folder (``<out>``)::
 
 The key of a rollout is the sha256 of the package version and its resolved config's fields that
 differ from their defaults (:func:`umsnn_mj.studies.spec.config_key`),
-so a rerun of the same spec (or of a changed spec that shares rollouts) skips every
-finished key, whatever killed the earlier run. Identical configs reached twice in one
+so a rerun of the same spec skips every finished key, whatever killed the earlier run.
+
+The folder is the sweep's own: a sweep writes only into a folder it created (or an empty
+one) or one whose manifest is of the same spec; a user's folder, a file, or another spec's
+sweep is refused with one line (:func:`claim_folder`). results.csv and status.json are
+never removed: each is replaced whole (written beside, then renamed) when the new one is
+complete, so a rerun stopped in any way (a signal, ``kill -9``, a full disk) leaves the
+previous table. A stop (SIGINT, SIGTERM, SIGHUP) kills the pool's workers, writes the
+table of the rows finished and exits 130 / 143 / 129; the workers also die with the
+sweep if it is killed (Linux: PR_SET_PDEATHSIG), so the lock is free for the resume. Identical configs reached twice in one
 spec (e.g. two variants that resolve to the same config) run once and fill both rows.
 
 Backends: ``local`` is a :class:`concurrent.futures.ProcessPoolExecutor` with the
@@ -415,29 +423,10 @@ def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
     for r in rows:
         w.writerow({k: _cell(r.get(k)) for k in cols})
     _write_atomic(out / "results.csv", buf.getvalue().encode())
-    try:
-        if not parquet:
-            (out / "results.parquet").unlink(missing_ok=True)
-            raise ImportError
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        pass
+    if parquet:
+        _write_parquet(out, cols, rows)
     else:
-        data = {}
-        for c in cols:
-            vals = [_cell(r.get(c)) for r in rows]
-            if any(isinstance(v, float) for v in vals) and all(
-                    v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in vals):
-                vals = [None if v is None else float(v) for v in vals]
-            data[c] = vals
-        tmp = out / f"results.parquet.{os.getpid()}.tmp"
-        try:
-            pq.write_table(pa.table(data), tmp)
-            os.replace(tmp, out / "results.parquet")
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        (out / "results.parquet").unlink(missing_ok=True)
     keys = {j["key"] for j in man["jobs"]}
     done = {r["key"] for r in rows}
     status = {"rows_total": len(man["jobs"]), "rows_finished": len(rows),
@@ -446,6 +435,29 @@ def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
               "complete": len(rows) == len(man["jobs"])}
     _write_json(out / "status.json", status)
     return status
+
+
+def _write_parquet(out: Path, cols: list[str], rows: list[dict]) -> None:
+    """results.parquet (when pyarrow is installed), replaced whole like results.csv."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return
+    data = {}
+    for c in cols:
+        vals = [_cell(r.get(c)) for r in rows]
+        if any(isinstance(v, float) for v in vals) and all(
+                v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in vals):
+            vals = [None if v is None else float(v) for v in vals]
+        data[c] = vals
+    tmp = out / f"results.parquet.{os.getpid()}.tmp"
+    try:
+        pq.write_table(pa.table(data), tmp)
+        os.replace(tmp, out / "results.parquet")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 # --- backends --------------------------------------------------------------------------------
