@@ -345,7 +345,8 @@ def claim_root(root: Path, plant: str) -> None:
     check_output_dir(root, what="robustness folder")
     if root.is_dir() and any(root.iterdir()):
         own = False
-        for f, key in ((root / "scorecard.json", "plant"), (root / "sweep" / "manifest.json", "study")):
+        for f, key in ((root / "scorecard.json", "plant"), (root / "sweep" / "manifest.json", "study"),
+                       (root / "sweep" / "manifest.json", "name")):
             try:
                 own = own or json.loads(f.read_text()).get(key) in (plant, f"robustness-{plant}")
             except (OSError, ValueError, AttributeError):

@@ -344,7 +344,8 @@ def claim_folder(out: Path, spec: Spec, *, study: str | None = None) -> None:
             if not isinstance(old, dict) or "jobs" not in old:
                 raise ConfigError(f"{out} holds a manifest.json that is not a sweep's: choose "
                                   "another --out")
-            same = (old.get("study") == study) if study is not None else \
+            # a manifest of an older version has no "study": its name was the study's
+            same = (old.get("study", old.get("name")) == study) if study is not None else \
                 (old.get("spec_id") == spec_id(spec) if "spec_id" in old else
                  {k: v for k, v in (old.get("spec") or {}).items() if k != "out"}
                  == {k: v for k, v in spec.raw.items() if k != "out"})
