@@ -389,8 +389,6 @@ def _dispatch(args) -> int:
 
 
 def _check_mjcf_path(path: str) -> None:
-    import os
-
     from umsnn_mj.errors import ConfigError
 
     try:
@@ -398,8 +396,6 @@ def _check_mjcf_path(path: str) -> None:
     except UnicodeEncodeError:
         raise ConfigError(f"--mjcf {path.encode('utf-8', 'surrogateescape')!r}: the path is not "
                           "UTF-8, which MuJoCo cannot open; rename the file") from None
-    if not os.path.isfile(path):
-        raise ConfigError(f"--mjcf {path}: no such file")
 
 
 def _check_seed(seed) -> None:
