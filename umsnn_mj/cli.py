@@ -446,7 +446,7 @@ def check_log_plant(log) -> None:
                 fits.append(other)
             except ModelError:
                 pass
-        what = f"it is a {fits[0]} model" if fits else "not this plant's model"
+        what = f"a {fits[0]} model" if fits else "not a model of this plant"
         raise LogError(f"log {log.path} says plant {log.plant} but its attached MJCF {name} is "
                        f"{what} ({exc}): the log was relabelled or edited; use the log as written"
                        ) from None
