@@ -221,6 +221,12 @@ def test_results_have_each_column_once(tmp_path):
     header = (tmp_path / "s" / "results.csv").read_text().splitlines()[0].split(",")
     assert len(header) == len(set(header)) and header.count("seed") == 1
     assert [r["seed"] for r in _rows(tmp_path / "s")] == ["1", "2"]
+    # 0.05 s runs never reach the objective's window (rms after 4 s): nothing is ranked by it
+    from umsnn_mj.studies.summary import summarize
+
+    summarize(tmp_path / "s", echo=False)
+    text = next((tmp_path / "s").rglob("summary.md")).read_text()
+    assert "No candidate ranked" in text and "## Best candidates (top" not in text
 
 
 def test_report_goes_beside_a_users_run(tmp_path, capsys):

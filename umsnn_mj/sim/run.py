@@ -577,7 +577,8 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, l
 
     cfg = resolve_config(plant, preset, overrides, duration=duration, seed=seed, log_rate=log_rate)
     cfg, requested = used_log_rate(cfg)
-    if requested is not None:
+    asked = log_rate is not None or any(str(o).startswith("log.rate_hz=") for o in overrides)
+    if requested is not None and asked:
         print(f"umsnn-mj run: log.rate_hz {requested:g} cannot be kept with a "
               f"{cfg.sim.control_period:g} s control period: the log keeps {cfg.log.rate_hz:g} Hz "
               "(so in config.json, the request beside it)", file=sys.stderr)
