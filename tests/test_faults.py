@@ -164,6 +164,11 @@ def test_user_mjcf_is_checked(tmp_path, capsys):
                                   '<body name="link1" pos="0 0 0"><joint name="wobble" '
                                   'type="slide" axis="0 1 0"/>'), "wobble"),
     }
+    # a model that sets no timestep of its own runs at sim.timestep
+    (tmp_path / "nodt.xml").write_text(re.sub(r'timestep="[^"]*"', "", xml))
+    rc, _ = _main(capsys, "run", "manipulator", "--mjcf", str(tmp_path / "nodt.xml"), "--duration",
+                  "0.02", "--no-progress", "--out", str(tmp_path / "nodt"))
+    assert rc == 0
     for name, (text, has) in variants.items():
         assert text != xml, name
         (tmp_path / name).write_text(text)

@@ -166,14 +166,18 @@ def check_user_model(cfg: RunConfig, model) -> None:
         if typ != shipped[name]:
             raise ModelError(f"MJCF {path}: joint {name!r} is a {names.get(typ, typ)[6:].lower()} "
                              f"joint; the plant's is a {names.get(shipped[name], '')[6:].lower()}")
-    try:
-        raw = mujoco.MjModel.from_xml_path(str(path))
-    except (ValueError, OSError):
-        return  # build_model compiled it; a raw read failing leaves nothing to compare
-    if not math.isclose(raw.opt.timestep, cfg.sim.timestep, rel_tol=1e-9):
-        raise ConfigError(f"MJCF {path} sets timestep {raw.opt.timestep:g} s but the run uses "
+    import xml.etree.ElementTree as ET
+
+    try:  # the timestep the file sets itself (none set: MuJoCo's default, which the run sets)
+        steps = [o.get("timestep") for o in ET.parse(path).getroot().iter("option")
+                 if o.get("timestep") is not None]
+        dt = float(steps[-1]) if steps else None
+    except (ET.ParseError, OSError, ValueError):
+        return  # build_model compiled it; a file ElementTree cannot read leaves nothing to compare
+    if dt is not None and not math.isclose(dt, cfg.sim.timestep, rel_tol=1e-9):
+        raise ConfigError(f"MJCF {path} sets timestep {dt:g} s but the run uses "
                           f"sim.timestep = {cfg.sim.timestep:g} s: make them agree (--set "
-                          f"sim.timestep={raw.opt.timestep:g}, or edit the MJCF)")
+                          f"sim.timestep={dt:g}, or edit the MJCF)")
 
 
 def check_steps(cfg: RunConfig) -> None:
