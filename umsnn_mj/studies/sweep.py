@@ -24,8 +24,10 @@ never removed: each is replaced whole (written beside, then renamed) when the ne
 complete, so a rerun stopped in any way (a signal, ``kill -9``, a full disk) leaves the
 previous table. A stop (SIGINT, SIGTERM, SIGHUP) kills the pool's workers, writes the
 table of the rows finished and exits 130 / 143 / 129; the workers also die with the
-sweep if it is killed (Linux: PR_SET_PDEATHSIG), so the lock is free for the resume. Identical configs reached twice in one
-spec (e.g. two variants that resolve to the same config) run once and fill both rows.
+sweep if it is killed (Linux: PR_SET_PDEATHSIG), so the lock is free for the resume.
+
+Identical configs reached twice in one spec (e.g. two variants that resolve to the same
+config) run once and fill both rows.
 
 Backends: ``local`` is a :class:`concurrent.futures.ProcessPoolExecutor` with the
 ``spawn`` start method (one rollout per task, ``workers`` processes, default all
@@ -51,10 +53,10 @@ from pathlib import Path
 from umsnn_mj.errors import ConfigError, UmsnnError
 from umsnn_mj.studies.spec import Job, Spec, expand, load_spec
 
-WALL_COLUMNS = ("wall_time_s",)
+WALL_COLUMNS = ("wall_time_s",)  # differ between runs of the same spec; all others do not
 # results.csv's own columns: a varying key of the same name (a variant's ``seed``) is one of them
 FIXED_COLUMNS = ("index", "variant", "random_draw", "mc_draw", "seed", "key", "diverged", "reason",
-                 *WALL_COLUMNS)  # differ between runs of the same spec; all others do not
+                 *WALL_COLUMNS)
 ROW_VERSION = 1
 
 
