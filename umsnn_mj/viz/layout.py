@@ -163,8 +163,12 @@ def write_layout(path: str | os.PathLike, plant: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(layout(plant), indent=2, allow_nan=False) + "\n"
     tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:  # a full disk, a stop: no half-written file left behind
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
