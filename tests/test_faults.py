@@ -564,3 +564,52 @@ def test_live_realtime_stops_at_once(tmp_path):
     assert p.returncode == 143, err
     assert time.time() - t0 < 2.0
     assert out.with_name("r.incomplete").is_dir()
+
+
+def test_render_frame_count_is_checked_first(tmp_path, capsys):
+    log = _short_log(tmp_path / "ok.mcap")
+    _one_line(capsys, "render", str(log), "-o", str(tmp_path / "v.mp4"), "--fps", "1e8",
+              has=["frames", "limit"])
+    _one_line(capsys, "render", str(log), "-o", str(tmp_path / "v.mp4"), "--fps", "0",
+              has=["--fps"])
+    assert not (tmp_path / "v.mp4").exists()
+
+
+@pytest.mark.slow
+def test_render_stopped_leaves_no_video(tmp_path):
+    from umsnn_mj.viz import gl
+
+    if gl.backend_available() is None:
+        pytest.skip(f"no working headless OpenGL: {gl.INSTALL_HINT}")
+    from umsnn_mj.sim.run import resolve_config, simulate_logged
+
+    log = tmp_path / "long.mcap"
+    simulate_logged(resolve_config("manipulator", "default", ["sim.duration=20"]), log)
+    out = tmp_path / "v.mp4"
+    p = _cli("render", log, "-o", out, "--no-progress")
+    time.sleep(random.uniform(1.5, 3.0))  # start-up (imports, GL context) and some frames
+    t0 = time.time()
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 143, err
+    assert time.time() - t0 < 3.0
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_report_stopped_keeps_its_runs(tmp_path):
+    root = tmp_path / "rep"
+    args = ["report", "--quick", "--out", root, "--no-progress"]
+    p = _cli(*args)
+    while not (root / "report-runs.json").exists() and p.poll() is None:
+        time.sleep(0.05)
+    time.sleep(random.uniform(0.5, 3.0))
+    t0 = time.time()
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 143, err
+    assert time.time() - t0 < 3.0
+    assert not list(root.glob("*.partial"))  # a stopped run is named .incomplete
+    owned = set(json.loads((root / "report-runs.json").read_text())["created"])
+    runs = {p.name.removesuffix(".incomplete") for p in root.iterdir() if p.is_dir()} - {"figures"}
+    assert runs and runs <= owned  # every run folder is one the report created
