@@ -613,3 +613,18 @@ def test_report_stopped_keeps_its_runs(tmp_path):
     owned = set(json.loads((root / "report-runs.json").read_text())["created"])
     runs = {p.name.removesuffix(".incomplete") for p in root.iterdir() if p.is_dir()} - {"figures"}
     assert runs and runs <= owned  # every run folder is one the report created
+
+
+def test_a_run_that_blows_up_at_once_ends_in_one_line(tmp_path, capfd):
+    """Non-finite values from the first step: one line (exit 3), no MuJoCo warning on the
+    terminal, metrics.json valid JSON with nulls, the folder named as final."""
+    out = tmp_path / "r"
+    rc = cli.main(["run", "manipulator", "--set", "qd0=1e200,0", "--set", "sim.tau_max=1e300",
+                   "--duration", "0.3", "--no-progress", "--out", str(out)])
+    o, e = capfd.readouterr()
+    assert rc == 3
+    lines = [ln for ln in e.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "diverged" in lines[0], lines
+    assert "WARNING" not in o + e and "RuntimeWarning" not in e
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] is True and m["settling_time_q1"] is None

@@ -153,6 +153,10 @@ class OnlineMetrics:
             return
         if k0 != self.n:
             raise ValueError(f"metrics: chunk starts at step {k0}, expected {self.n}")
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's huge values
+            self._update(k0, n, t, q, q_tilde, tau, chi, chi_hat)
+
+    def _update(self, k0, n, t, q, q_tilde, tau, chi, chi_hat) -> None:
         m = t >= self.settle_time
         if m.any():
             e = q_tilde[m]

@@ -384,10 +384,26 @@ def default_run_dir(cfg: RunConfig, root: str | Path = "runs") -> Path:
     return Path(root) / f"{stamp}-{cfg.plant}-{cfg.preset}"
 
 
+def _finite(obj):
+    """``obj`` with every non-finite float as None (JSON has no NaN or Infinity; a diverged
+    run's metrics can hold them)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def _write_json(path: Path, obj) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(_finite(obj), indent=2, sort_keys=True, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def check_out(run_dir: Path) -> None:
@@ -572,6 +588,20 @@ def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed
     return apply_overrides(cfg, extra) if extra else cfg
 
 
+@contextlib.contextmanager
+def _mujoco_warnings_kept():
+    """MuJoCo's warnings (e.g. "Nan, Inf or huge value in QVEL") kept from stdout while inside:
+    the run's own divergence line says what happened, in one line."""
+    import mujoco
+
+    old = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: None)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(old)
+
+
 def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, log_rate=None,
             live=None) -> int:
     import sys
@@ -586,7 +616,7 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, l
         print(f"umsnn-mj run: log.rate_hz {requested:g} cannot be kept with a "
               f"{cfg.sim.control_period:g} s control period: the log keeps {cfg.log.rate_hz:g} Hz "
               "(so in config.json, the request beside it)", file=sys.stderr)
-    with stop_on_signals() as flag:
+    with stop_on_signals() as flag, _mujoco_warnings_kept():
         run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag, live=live,
                                                requested_rate=requested)
     rows = claims_table(metrics, cfg.plant)
