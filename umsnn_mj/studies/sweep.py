@@ -622,48 +622,48 @@ def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers
             same = False
         if not same:
             _write_json(out / "manifest.json", manifest)
-        unique = _unique(jobs)
-        todo = [j for j in unique if not _is_finished(out, j.key, spec.logs)]
-        n_skip = len(unique) - len(todo)
-        n_workers = workers or os.cpu_count() or 1
-        if backend == "local":
-            n_workers = max(1, min(n_workers, len(todo)))
-        errors: list[tuple[Job, BaseException]] = []
         counters = {"done": 0, "diverged": 0, "env_steps": 0, "sim_s": 0.0, "write_s": 0.0,
                     "worker_s": 0.0}
         bar = None
-        if progress and todo:
-            from tqdm import tqdm
+        try:  # from here on, whatever stops the sweep, the table of the rows finished is written
+            unique = _unique(jobs)
+            todo = [j for j in unique if not _is_finished(out, j.key, spec.logs)]
+            n_skip = len(unique) - len(todo)
+            n_workers = workers or os.cpu_count() or 1
+            if backend == "local":
+                n_workers = max(1, min(n_workers, len(todo)))
+            errors: list[tuple[Job, BaseException]] = []
+            if progress and todo:
+                from tqdm import tqdm
 
-            tqdm.monitor_interval = 0  # no monitor thread: the pool may then fork (_start_method)
-            bar = tqdm(total=len(unique), initial=n_skip, unit="rollout", dynamic_ncols=True,
-                       desc=spec.name, smoothing=0.05, file=sys.stderr)
-        t_run = time.perf_counter()
+                tqdm.monitor_interval = 0  # no monitor thread: the pool may then fork (_start_method)
+                bar = tqdm(total=len(unique), initial=n_skip, unit="rollout", dynamic_ncols=True,
+                           desc=spec.name, smoothing=0.05, file=sys.stderr)
+            t_run = time.perf_counter()
 
-        def on_result(job: Job, row: dict) -> None:
-            t0 = time.perf_counter()
-            log = row.pop("_log", None)
-            if log is not None:
-                _write_atomic(out / "logs" / f"{job.key}.mcap", log)
-            _write_json(out / "rows" / f"{job.key}.json", row)
-            counters["write_s"] += time.perf_counter() - t0
-            counters["done"] += 1
-            counters["diverged"] += bool(row["diverged"])
-            counters["env_steps"] += row["env_steps"]
-            counters["sim_s"] += row["timing"]["simulate_s"]
-            counters["worker_s"] += row["wall_time_s"]
-            if bar is not None:
-                el = time.perf_counter() - t_run
-                bar.set_postfix(diverged=counters["diverged"],
-                                steps_s=f"{counters['env_steps'] / max(el, 1e-9):.3g}", refresh=False)
-                bar.update(1)
+            def on_result(job: Job, row: dict) -> None:
+                t0 = time.perf_counter()
+                log = row.pop("_log", None)
+                if log is not None:
+                    _write_atomic(out / "logs" / f"{job.key}.mcap", log)
+                _write_json(out / "rows" / f"{job.key}.json", row)
+                counters["write_s"] += time.perf_counter() - t0
+                counters["done"] += 1
+                counters["diverged"] += bool(row["diverged"])
+                counters["env_steps"] += row["env_steps"]
+                counters["sim_s"] += row["timing"]["simulate_s"]
+                counters["worker_s"] += row["wall_time_s"]
+                if bar is not None:
+                    el = time.perf_counter() - t_run
+                    bar.set_postfix(diverged=counters["diverged"],
+                                    steps_s=f"{counters['env_steps'] / max(el, 1e-9):.3g}", refresh=False)
+                    bar.update(1)
 
-        def on_error(job: Job, exc: BaseException) -> None:
-            errors.append((job, exc))
-            if bar is not None:
-                bar.update(1)
+            def on_error(job: Job, exc: BaseException) -> None:
+                errors.append((job, exc))
+                if bar is not None:
+                    bar.update(1)
 
-        try:
             if todo:
                 if backend == "local":
                     _local(todo, out=out, logs=spec.logs, workers=n_workers, on_result=on_result,
