@@ -245,6 +245,20 @@ def _level(text: str):
     return int(x) if x.is_integer() else x
 
 
+def _write_whole(path: Path, text: str) -> None:
+    """``path`` replaced whole (beside, then renamed): a stop or a full disk leaves the
+    previous scorecard, never half of one."""
+    import os
+
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def write_outputs(card: dict, out: Path) -> list[Path]:
     import matplotlib
 
@@ -291,9 +305,9 @@ def write_outputs(card: dict, out: Path) -> list[Path]:
     fig.savefig(p, dpi=110)
     plt.close(fig)
     files.append(p)
-    (out / "scorecard.json").write_text(json.dumps(card, indent=1, sort_keys=True) + "\n")
+    _write_whole(out / "scorecard.json", json.dumps(card, indent=1, sort_keys=True) + "\n")
     files.append(out / "scorecard.json")
-    (out / "scorecard.md").write_text(markdown(card) + "\n")
+    _write_whole(out / "scorecard.md", markdown(card) + "\n")
     files.append(out / "scorecard.md")
     return files
 
