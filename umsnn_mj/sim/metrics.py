@@ -90,7 +90,8 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
             out[f"max_{nm}"] = float(np.max(np.abs(ej[m])))
         else:
             out[f"rms_{nm}"] = out[f"iae_{nm}"] = out[f"max_{nm}"] = None
-        out[f"settling_time_{nm}"] = _settling_time(t, ej, band) if len(t) else None
+        # a diverged run did not settle, whatever its last samples did before it left
+        out[f"settling_time_{nm}"] = _settling_time(t, ej, band) if len(t) and not diverged else None
     finite = tau[np.isfinite(tau)]
     out["tau_min"] = float(finite.min()) if len(finite) else None
     out["tau_max"] = float(finite.max()) if len(finite) else None
@@ -152,6 +153,10 @@ class OnlineMetrics:
             return
         if k0 != self.n:
             raise ValueError(f"metrics: chunk starts at step {k0}, expected {self.n}")
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's huge values
+            self._update(k0, n, t, q, q_tilde, tau, chi, chi_hat)
+
+    def _update(self, k0, n, t, q, q_tilde, tau, chi, chi_hat) -> None:
         m = t >= self.settle_time
         if m.any():
             e = q_tilde[m]
@@ -200,7 +205,7 @@ class OnlineMetrics:
             else:
                 out[f"rms_{nm}"] = out[f"iae_{nm}"] = out[f"max_{nm}"] = None
             last = self.last_out[j]
-            if not n:
+            if not n or diverged:  # a diverged run did not settle
                 settle = None
             elif last < 0:
                 settle = self.t_first
