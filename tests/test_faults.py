@@ -159,7 +159,7 @@ def test_user_mjcf_is_checked(tmp_path, capsys):
         "noact.xml": (re.sub(r"<actuator>.*?</actuator>", "", xml, flags=re.DOTALL), "no actuator"),
         "dt.xml": (xml.replace('timestep="0.001"', 'timestep="0.002"'), "sets timestep 0.002"),
         "slide.xml": (xml.replace('name="elbow" type="hinge"', 'name="elbow" type="slide"'),
-                      "'elbow' is a slide joint"),
+                      "joint 'elbow' must be a hinge"),
         "extra.xml": (xml.replace('<body name="link1" pos="0 0 0">',
                                   '<body name="link1" pos="0 0 0"><joint name="wobble" '
                                   'type="slide" axis="0 1 0"/>'), "wobble"),

@@ -155,6 +155,37 @@ def check_plant_model(model: mujoco.MjModel, plant, where) -> None:
 
 
 def extra_joints(model: mujoco.MjModel, plant) -> list[str]:
-    """Joints of the model beyond the plant's two (simulated, but not in the paper's q nor logged)."""
-    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}" for j in range(model.njnt)]
+    """Joints of the model beyond the plant's two (they would be neither controlled nor logged)."""
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or "(unnamed)" for j in range(model.njnt)]
     return [n for n in names if n not in plant.joints]
+
+
+def file_timestep(path) -> float | None:
+    """The timestep an MJCF file sets itself (None: it sets none, or ElementTree cannot read it)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        steps = [o.get("timestep") for o in ET.parse(path).getroot().iter("option")
+                 if o.get("timestep") is not None]
+        return float(steps[-1]) if steps else None
+    except (ET.ParseError, OSError, ValueError):
+        return None
+
+
+def check_user_model(model: mujoco.MjModel, plant, path, timestep: float) -> None:
+    """A user's MJCF that the run would otherwise misread or change silently is refused in one
+    line: the plant's joints and actuator (:func:`check_plant_model`), a joint the plant does not
+    have (neither controlled nor logged), a timestep other than the run's."""
+    import math
+
+    from umsnn_mj.errors import ConfigError
+
+    check_plant_model(model, plant, f"MJCF {path}")
+    extra = extra_joints(model, plant)
+    if extra:
+        raise ModelError(f"MJCF {path} has joints the {plant.name} plant does not have "
+                         f"({', '.join(extra)}): they would be neither controlled nor logged; remove them")
+    dt = file_timestep(path)
+    if dt is not None and not math.isclose(dt, timestep, rel_tol=1e-9):
+        raise ConfigError(f"MJCF {path} sets timestep {dt:g} s but the run uses sim.timestep = "
+                          f"{timestep:g} s: make them agree (--set sim.timestep={dt:g}, or edit the MJCF)")

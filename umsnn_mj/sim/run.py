@@ -131,55 +131,6 @@ def used_log_rate(cfg: RunConfig) -> tuple[RunConfig, float | None]:
     return dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, rate_hz=used)), asked
 
 
-def check_user_model(cfg: RunConfig, model) -> None:
-    """Refuse (ModelError / ConfigError, one line) a user MJCF (``cfg.mjcf``) that the run
-    would otherwise change or misread silently: no actuator of the plant's name, a joint the
-    shipped model does not have (it would be neither controlled nor logged), a joint of
-    another type (a slide where a hinge belongs), or a timestep other than sim.timestep
-    (the run would replace it)."""
-    if not cfg.mjcf:
-        return
-    import mujoco
-
-    from umsnn_mj.errors import ModelError
-    from umsnn_mj.plants import get_plant
-
-    plant = get_plant(cfg.plant)
-    path = cfg.mjcf
-    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator) < 0:
-        raise ModelError(f"MJCF {path} has no actuator named {plant.actuator!r} (the plant's "
-                         "torque input): add it, as in the shipped model")
-    ref = build_model(dataclasses.replace(cfg, mjcf=""))
-
-    def joints(m):
-        return {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j): int(m.jnt_type[j])
-                for j in range(m.njnt)}
-
-    mine, shipped = joints(model), joints(ref)
-    extra = [n or "(unnamed)" for n in mine if n not in shipped]
-    if extra:
-        raise ModelError(f"MJCF {path} has joints the {cfg.plant} plant does not have "
-                         f"({', '.join(extra)}): they would be neither controlled nor logged; "
-                         "remove them")
-    names = {int(v): k for k, v in vars(mujoco.mjtJoint).items() if k.startswith("mjJNT_")}
-    for name, typ in mine.items():
-        if typ != shipped[name]:
-            raise ModelError(f"MJCF {path}: joint {name!r} is a {names.get(typ, typ)[6:].lower()} "
-                             f"joint; the plant's is a {names.get(shipped[name], '')[6:].lower()}")
-    import xml.etree.ElementTree as ET
-
-    try:  # the timestep the file sets itself (none set: MuJoCo's default, which the run sets)
-        steps = [o.get("timestep") for o in ET.parse(path).getroot().iter("option")
-                 if o.get("timestep") is not None]
-        dt = float(steps[-1]) if steps else None
-    except (ET.ParseError, OSError, ValueError):
-        return  # build_model compiled it; a file ElementTree cannot read leaves nothing to compare
-    if dt is not None and not math.isclose(dt, cfg.sim.timestep, rel_tol=1e-9):
-        raise ConfigError(f"MJCF {path} sets timestep {dt:g} s but the run uses "
-                          f"sim.timestep = {cfg.sim.timestep:g} s: make them agree (--set "
-                          f"sim.timestep={dt:g}, or edit the MJCF)")
-
-
 def check_steps(cfg: RunConfig) -> None:
     """Refuse (ConfigError) a run of zero control steps (nothing would be measured)."""
     if n_control_steps(cfg) < 1:
@@ -480,7 +431,6 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
     run_dir = Path(out) if out is not None else default_run_dir(cfg)
     check_out(run_dir)
     model, xml = build_model(cfg, return_xml=True)  # bad MJCF fails here, before any output
-    check_user_model(cfg, model)
     sim = Simulation(cfg, model=model)
     server = None
     if live is not None:

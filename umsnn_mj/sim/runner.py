@@ -85,7 +85,7 @@ def build_model(cfg: RunConfig, *, return_xml: bool = False):
     user's ``cfg.mjcf`` as written (only the run's sim options: timestep, integrator, motor
     limit; the parameters then set the law's nominal model alone), or with ``mjcf_params`` the
     user's MJCF with the parameters applied, one warning line naming every value they replace."""
-    from umsnn_mj.models import check_plant_model, extra_joints, load_user_model, overwritten_values
+    from umsnn_mj.models import check_plant_model, check_user_model, load_user_model, overwritten_values
 
     plant = get_plant(cfg.plant)
     kw = dict(timestep=cfg.sim.timestep, integrator=cfg.sim.integrator,
@@ -100,11 +100,10 @@ def build_model(cfg: RunConfig, *, return_xml: bool = False):
             if changed:
                 _warn_once(f"umsnn-mj: warning: params replace in {cfg.mjcf}: " + "; ".join(changed))
     model = out[0] if return_xml else out
-    check_plant_model(model, plant, cfg.mjcf or "the shipped model")
-    extra = extra_joints(model, plant)
-    if cfg.mjcf and extra:
-        _warn_once(f"umsnn-mj: warning: {cfg.mjcf}: joints {', '.join(extra)} are simulated but not "
-                   f"in q = [{', '.join(plant.joints)}], so neither the law nor the log sees them")
+    if cfg.mjcf:
+        check_user_model(model, plant, cfg.mjcf, cfg.sim.timestep)
+    else:
+        check_plant_model(model, plant, "the shipped model")
     return out
 
 
