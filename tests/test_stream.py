@@ -200,7 +200,7 @@ def test_a_long_run_stopped_keeps_every_simulated_second(tmp_path):
 
     th = threading.Thread(target=watch)
     th.start()
-    assert seen.wait(60)  # >= 20k steps (20 s simulated)
+    assert seen.wait(90)  # >= 20k steps (20 s simulated); into a pipe the bar prints every 30 s
     p.send_signal(signal.SIGTERM)
     p.wait(timeout=60)
     th.join(timeout=10)

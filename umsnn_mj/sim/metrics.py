@@ -32,8 +32,17 @@ def _settling_time(t, err, band):
     return float(t[last + 1]) if last + 1 < len(t) else None
 
 
+def _cyclic(plant) -> bool:
+    """The plant's task repeats a motion cycle (the cart: travel per cycle, displacement)."""
+    from umsnn_mj.plants import get_plant
+
+    return get_plant(plant).cyclic
+
+
 def joint_names(plant: str) -> tuple[str, str]:
-    return ("q1", "q2") if plant == "manipulator" else ("theta", "x")
+    from umsnn_mj.plants import get_plant
+
+    return get_plant(plant).labels
 
 
 def cart_cycle(reference: dict | object) -> float | None:
@@ -107,12 +116,13 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
         den = float(np.sum(chi[ok] ** 2))
         if den > 0:
             out["nn_rel_error"] = float(np.sqrt(np.sum((chi[ok] - hat[ok]) ** 2) / den))
-    if plant == "vibro-cart" and len(t):
+    cyclic = _cyclic(plant)
+    if cyclic and len(t):
         disp = float(q[-1, 1] - q[0, 1])
         out["cart_displacement"] = disp
         span = float(t[-1] - t[0]) + dt
         out["cart_mean_speed"] = disp / span if span > 0 else 0.0
-    if plant == "vibro-cart":
+    if cyclic:
         out.update(_cycle_metrics(cycle_travel(t, q[:, 1], cycle) if (cycle and len(t)) else np.zeros(0)))
     out["settle_time"] = settle_time
     out["band"] = band
@@ -132,7 +142,8 @@ class OnlineMetrics:
         self.plant, self.dt, self.settle_time, self.band = plant, float(dt), settle_time, band
         self.tau_alarm, self.cycle = tau_alarm, cycle
         # the cart's x at every cycle boundary k T (one value per cycle: O(cycles), tiny)
-        self.per = int(round(cycle / self.dt)) if (cycle and plant == "vibro-cart") else 0
+        self.cyclic = _cyclic(plant)
+        self.per = int(round(cycle / self.dt)) if (cycle and self.cyclic) else 0
         self.x_bounds: list[float] = []
         self.n = 0
         self.sq = np.zeros(2)  # sums over t >= settle_time: e^2, |e|, and max |e|
@@ -217,12 +228,12 @@ class OnlineMetrics:
         if self.tau_alarm is not None:
             out["t_tau_alarm"] = self.t_alarm
         out["nn_rel_error"] = float(np.sqrt(self.err2 / self.chi2)) if self.chi2 > 0 else None
-        if self.plant == "vibro-cart" and n:
+        if self.cyclic and n:
             disp = float(self.q_last[1] - self.q_first[1])
             out["cart_displacement"] = disp
             span = self.t_last - self.t_first + dt
             out["cart_mean_speed"] = disp / span if span > 0 else 0.0
-        if self.plant == "vibro-cart":
+        if self.cyclic:
             out.update(_cycle_metrics(self._cycle_travel()))
         out["settle_time"] = self.settle_time
         out["band"] = self.band
@@ -247,7 +258,7 @@ def claims_table(metrics: dict, plant: str) -> list[tuple[str, str, str]]:
 
     if metrics.get("diverged"):
         rows.append(("divergence", "none", f"diverged at t = {fmt(metrics.get('t_diverged'), ' s')}"))
-    if plant == "manipulator":
+    if not _cyclic(plant):
         rows.append(("settling of q1 into band", "about 4 s",
                      f"{fmt(metrics.get('settling_time_q1'), ' s')} (band {metrics['band']:g} rad)"))
         rows.append(("settling of q2 into band", "about 4 s",

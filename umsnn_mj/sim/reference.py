@@ -463,8 +463,9 @@ class CartReferenceStream(ReferenceStream):
 
 
 def reference_stream(cfg, **kw) -> ReferenceStream:
-    """The reference stream of a RunConfig (nominal model, q0, control period)."""
+    """The reference stream of a RunConfig (nominal model, q0, control period), by the type of
+    its reference config."""
     dt = cfg.sim.control_period
-    if cfg.plant == "manipulator":
-        return ManipulatorReferenceStream(dt, cfg.q0, cfg.reference, cfg.params, **kw)
-    return CartReferenceStream(dt, cfg.q0, cfg.reference, cfg.params, **kw)
+    stream = {ManipulatorReferenceConfig: ManipulatorReferenceStream,
+              CartReferenceConfig: CartReferenceStream}[type(cfg.reference)]
+    return stream(dt, cfg.q0, cfg.reference, cfg.params, **kw)

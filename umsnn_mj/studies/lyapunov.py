@@ -463,8 +463,8 @@ def perturbed(cfg: RunConfig, eps: float, where: str = "reference") -> RunConfig
     where="reference": the plant keeps q0, the reference starts eps below it (one key,
     ``reference.q2d0_offset``); where="plant": the plant starts eps above q0 and the reference
     keeps its start, so every eps has the same q2d(t) and the runs' q2 can be compared."""
-    arm = cfg.plant == "manipulator"
-    key = "reference.q2d0_offset" if arm else "reference.x_d0_offset"
+    # the reference's offset of the passive coordinate's start: q2d0_offset (arm), x_d0_offset (cart)
+    key = "reference." + next(f for f in ("q2d0_offset", "x_d0_offset") if hasattr(cfg.reference, f))
     if where == "reference":
         return apply_overrides(cfg, {key: eps})
     if where != "plant":

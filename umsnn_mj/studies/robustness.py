@@ -58,9 +58,11 @@ LAWS: dict[str, dict[str, tuple[str, list[str]]]] = {
 }
 
 TASKS = {
-    "manipulator": {"duration": 60.0, "settle_time": 10.0, "rms": ("rms_q1", 1e-2), "tau_abs": 60.0,
+    "manipulator": {"duration": 60.0, "quick_duration": 20.0, "settle_time": 10.0, "rms": ("rms_q1", 1e-2),
+                    "tau_abs": 60.0, "metrics": ("rms_q1", "max_q1", "tau_min", "tau_max", "t_tau_alarm"),
                     "text": "no divergence, RMS q1 error after 10 s <= 1e-2 rad, |tau| <= 60 N m over 60 s"},
     "vibro-cart": {"duration": 6.6, "settle_time": 1.0, "rms": ("rms_theta", 0.05), "travel": 0.30,
+                   "metrics": ("rms_theta", "max_theta", "cart_displacement", "tau_min", "tau_max"),
                    "text": "no divergence, RMS theta error after 1 s <= 0.05 rad, travel within 30 % "
                            "of x_d over one 6.6 s cycle"},
 }
@@ -77,21 +79,27 @@ class Family:
     stochastic: bool
 
 
+# per plant, the levels of each family: the arm's torques are tens of N m, the cart's tenths
+LEVELS = {
+    "manipulator": {"tau_noise": (0, 0.1, 0.3, 1, 3, 10), "lag": (0, 2, 5, 10, 20, 50),
+                    "delay": (0, 1, 2, 5, 10, 20), "saturation": ("off", 40, 20, 10, 5, 2),
+                    "pushes": (0, 1, 3, 10, 30, 100)},
+    "vibro-cart": {"tau_noise": (0, 0.003, 0.01, 0.03, 0.1, 0.3), "lag": (0, 0.5, 1, 2, 5, 10),
+                   "delay": (0, 10, 25, 50, 100, 250), "saturation": ("off", 1, 0.7, 0.5, 0.3, 0.2),
+                   "pushes": (0, 0.01, 0.03, 0.1, 0.3, 1)},
+}
+
+
 def families(plant: str) -> tuple[Family, ...]:
-    arm = plant == "manipulator"
+    lv = LEVELS[plant]
     return (
         Family("model", "model error (+- %)", (0, 5, 10, 20, 30, 50), True),
         Family("meas_noise", "measurement noise sigma (rad; qdot: 10x)", (0, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2), True),
-        Family("tau_noise", "torque noise sigma (N m)",
-               (0, 0.1, 0.3, 1, 3, 10) if arm else (0, 0.003, 0.01, 0.03, 0.1, 0.3), True),
-        Family("lag", "actuator lag time constant (ms)",
-               (0, 2, 5, 10, 20, 50) if arm else (0, 0.5, 1, 2, 5, 10), False),
-        Family("delay", "measurement delay (control steps)",
-               (0, 1, 2, 5, 10, 20) if arm else (0, 10, 25, 50, 100, 250), False),
-        Family("saturation", "torque limit (N m)",
-               ("off", 40, 20, 10, 5, 2) if arm else ("off", 1, 0.7, 0.5, 0.3, 0.2), False),
-        Family("pushes", "push peak (N m; cart x: N)",
-               (0, 1, 3, 10, 30, 100) if arm else (0, 0.01, 0.03, 0.1, 0.3, 1), True),
+        Family("tau_noise", "torque noise sigma (N m)", lv["tau_noise"], True),
+        Family("lag", "actuator lag time constant (ms)", lv["lag"], False),
+        Family("delay", "measurement delay (control steps)", lv["delay"], False),
+        Family("saturation", "torque limit (N m)", lv["saturation"], False),
+        Family("pushes", "push peak (N m; cart x: N)", lv["pushes"], True),
     )
 
 
@@ -174,10 +182,9 @@ def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: fl
         v.update(r["overrides"])
         variants.append(v)
     if duration is None:
-        duration = 20.0 if (quick and plant == "manipulator") else task["duration"]
+        duration = task.get("quick_duration", task["duration"]) if quick else task["duration"]
     raw = {"name": f"robustness-{plant}", "plant": plant, "duration": duration,
-           "metrics": ["rms_q1", "max_q1", "tau_min", "tau_max", "t_tau_alarm"] if plant == "manipulator"
-           else ["rms_theta", "max_theta", "cart_displacement", "tau_min", "tau_max"],
+           "metrics": list(task["metrics"]),
            "base": {"sim.settle_time": task["settle_time"], "log.scene": False},
            "out": str(out), "variants": variants}
     return parse_spec(raw, source=f"robustness {plant}"), rows
@@ -427,7 +434,7 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     man = read_manifest(root / "sweep")
     by_index = {r["index"]: r for r in result_rows(root / "sweep", man)}
     results = [by_index[i] for i in range(len(rows))]
-    travel0 = nominal_travel(get_preset(plant)) if plant == "vibro-cart" else None
+    travel0 = nominal_travel(get_preset(plant)) if "travel" in TASKS[plant] else None
     card = scorecard(plant, laws, rows, results, travel0)
     card["quick"] = quick
     card["seeds"] = n_seeds(quick=quick, seeds=seeds)

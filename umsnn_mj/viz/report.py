@@ -25,6 +25,7 @@ import numpy as np
 
 from umsnn_mj.errors import LogError
 from umsnn_mj.log import read_log
+from umsnn_mj.plants import get_plant
 
 ABOUT = 0.15  # the paper's "about": within +-15 %
 LONG_SECONDS = {"manipulator": 3600.0, "vibro-cart": 66.0}  # 1 h; ten 6.6 s cycles
@@ -85,7 +86,7 @@ def _horizon(plant: str, horizon: str, quick: bool) -> list[str]:
     """Overrides of a horizon. Quick (for tests): 6 s / 1.5 s, and 10 s / 1.5 s "long"."""
     if quick:
         d = {"manipulator": 6.0 if horizon == "paper" else 10.0, "vibro-cart": 1.5}[plant]
-        extra = [f"sim.duration={d}"] + (["sim.settle_time=0.5"] if plant == "vibro-cart" else [])
+        extra = [f"sim.duration={d}"] + (["sim.settle_time=0.5"] if get_plant(plant).cyclic else [])
     elif horizon == "paper":
         return []
     else:
@@ -474,6 +475,7 @@ def _markdown(runs, metrics, figs, extras, root: Path, quick: bool) -> str:
                      "durations.**")
     lines.append("")
     for plant in PRESETS:
+        pl = get_plant(plant)
         lines += [f"## {plant}", ""]
         lines.append("| claim (paper) | horizon | paper-literal | default | deviations the default "
                      "needs for it |")
@@ -494,20 +496,20 @@ def _markdown(runs, metrics, figs, extras, root: Path, quick: bool) -> str:
         for horizon in ("paper", "long"):
             lines += ["", f"Runs, {_horizon_text(plant, horizon, quick)} (metrics of every control step):", "",
                       "| run | diverged | max err q_c | max err q_n | torque range | "
-                      + ("cart travel |" if plant == "vibro-cart" else "NN rel. error |"),
+                      + ("cart travel |" if pl.cyclic else "NN rel. error |"),
                       "|---|---|---|---|---|---|"]
             for r in runs:
                 if r.plant != plant or r.horizon != horizon:
                     continue
                 m = metrics[r.name]
-                names = ("q1", "q2") if plant == "manipulator" else ("theta", "x")
-                last = (_f(_cm(m.get("cart_displacement")), " cm") if plant == "vibro-cart"
+                names = pl.labels
+                last = (_f(_cm(m.get("cart_displacement")), " cm") if pl.cyclic
                         else _f(m.get("nn_rel_error")))
                 lines.append(f"| {r.label} (`{r.name}`) | "
                              f"{_f(m['t_diverged'], ' s') if m['diverged'] else 'no'} | "
                              f"{_f(m[f'max_{names[0]}'])} | {_f(m[f'max_{names[1]}'])} | "
                              f"[{_f(m['tau_min'])}, {_f(m['tau_max'])}] | {last} |")
-        if plant == "manipulator":
+        if pl.passive_revolute:  # the studies of the passive link's zero dynamics and of chi: the arm's
             n = extras["nn"]
             ly = extras["lyapunov"]
             lines += ["", f"**The NN claim:** {n['text']}. The update eq (40e) is driven by phi delta_n, "
@@ -533,12 +535,14 @@ def _markdown(runs, metrics, figs, extras, root: Path, quick: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
+HORIZON_TEXT = {  # plant -> horizon -> (quick, full)
+    "manipulator": {"paper": ("6 s", "60 s"), "long": ("10 s", "1 h")},
+    "vibro-cart": {"paper": ("1.5 s", "6.6 s"), "long": ("1.5 s", "10 cycles (66 s)")},
+}
+
+
 def _horizon_text(plant: str, horizon: str, quick: bool) -> str:
-    if quick:
-        return {"manipulator": "6 s" if horizon == "paper" else "10 s", "vibro-cart": "1.5 s"}[plant]
-    if horizon == "paper":
-        return "60 s" if plant == "manipulator" else "6.6 s"
-    return "1 h" if plant == "manipulator" else "10 cycles (66 s)"
+    return HORIZON_TEXT[plant][horizon][0 if quick else 1]
 
 
 def report_cli(*, out: str, quick: bool, progress: bool) -> int:
