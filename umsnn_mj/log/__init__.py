@@ -5,8 +5,8 @@
 ``mcap`` with ``mcap_protobuf.decoder.DecoderFactory``) decodes the files alone.
 """
 
-from umsnn_mj.log.reader import read_log
+from umsnn_mj.log.reader import EmptyWindowError, LogFile, iter_log, open_log, read_log
 from umsnn_mj.log.schema import TOPICS, RunLog
 from umsnn_mj.log.writer import LogWriter
 
-__all__ = ["TOPICS", "LogWriter", "RunLog", "read_log"]
+__all__ = ["TOPICS", "EmptyWindowError", "LogFile", "LogWriter", "RunLog", "iter_log", "open_log", "read_log"]
