@@ -44,6 +44,11 @@ def _plant_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("plant", choices=PLANT_NAMES, metavar="{" + ",".join(PLANT_NAMES) + "}")
 
 
+def _window_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--start", type=float, default=None, help="s, from this simulated time (inclusive)")
+    p.add_argument("--end", type=float, default=None, help="s, up to this simulated time (inclusive)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="umsnn-mj", description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -134,6 +139,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-partial", action="store_true",
                    help="accept a truncated log (a killed run) and use the whole steps it holds")
+    _window_args(p)
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulated seconds per video second (default 1: real time; 60: an hour "
+                        "in a minute)")
+
+    p = sub.add_parser("info", help="what a log holds: duration, rate, topics, how the run ended, "
+                                    "headline metrics, config changed from the preset")
+    p.add_argument("log", help="path to log.mcap (or a .partial)")
 
     p = sub.add_parser("plot", help="the paper's figures from one or several logs of one plant")
     p.add_argument("logs", nargs="+", help="log.mcap paths (overlaid)")
@@ -143,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="png, pdf or svg (repeat; default png and pdf)")
     p.add_argument("--allow-partial", action="store_true",
                    help="accept truncated logs (killed runs) and use the whole steps they hold")
+    _window_args(p)
 
     p = sub.add_parser("config", help="print the resolved config: every --set key with its value, "
                                       "default, allowed values and unit")
@@ -246,26 +260,33 @@ def _dispatch(args) -> int:
     if args.command == "render":
         from pathlib import Path
 
-        from umsnn_mj.viz.video import format_render_stats, render_log
+        from umsnn_mj.viz.video import format_render_stats, render_file
 
-        log = _read_whole_log(args.log, args.allow_partial)
+        _check_partial(args.log, args.allow_partial)
         out = args.output or str(Path(args.log).with_name("video.mp4"))
-        stats = render_log(log, out, fps=args.fps, width=args.width, height=args.height,
-                           camera=args.camera, fast=args.quality == "fast",
-                           progress=not args.no_progress)
+        stats = render_file(args.log, out, fps=args.fps, width=args.width, height=args.height,
+                            camera=args.camera, fast=args.quality == "fast",
+                            progress=not args.no_progress, start=args.start, end=args.end,
+                            speed=args.speed)
         print(format_render_stats(stats))
         return 0
     if args.command == "plot":
         from pathlib import Path
 
-        from umsnn_mj.viz.figures import plot_logs
+        from umsnn_mj.viz.figures import plot_files
 
-        logs = [_read_whole_log(p, args.allow_partial) for p in args.logs]
+        for p in args.logs:
+            _check_partial(p, args.allow_partial)
         out = args.out or str(Path(args.logs[0]).with_name("figures"))
-        written = plot_logs(logs, out, formats=tuple(args.formats or ("png", "pdf")),
-                            labels=args.label)
+        written = plot_files(args.logs, out, formats=tuple(args.formats or ("png", "pdf")),
+                             labels=args.label, start=args.start, end=args.end)
         for w in written:
             print(w)
+        return 0
+    if args.command == "info":
+        from umsnn_mj.log.info import format_info, log_info
+
+        print(format_info(log_info(args.log)))
         return 0
     if args.command == "config":
         from umsnn_mj.sim.describe import config_cli
@@ -296,17 +317,17 @@ def _dispatch(args) -> int:
     raise AssertionError(args.command)
 
 
-def _read_whole_log(path, allow_partial: bool):
-    """read_log, refusing a truncated log (a killed run) unless the user accepts it."""
+def _check_partial(path, allow_partial: bool) -> None:
+    """Refuse a truncated log (a killed run) unless the user accepts it."""
     from umsnn_mj.errors import LogError
-    from umsnn_mj.log import read_log
+    from umsnn_mj.log import open_log
 
-    log = read_log(path)
-    if not log.complete and not allow_partial:
-        n = len(log.topics.get("/state", {}).get("t", ()))
-        raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {n} whole "
-                       f"steps: pass --allow-partial to use them")
-    return log
+    with open_log(path) as lf:
+        if lf.indexed or allow_partial:
+            return
+        n = lf.count_messages().get("/state", 0)
+    raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {n} whole "
+                   f"steps: pass --allow-partial to use them")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -515,10 +515,15 @@ class LogFile:
         return out
 
     def time_range(self) -> tuple[float, float] | None:
-        """(first, last) log_time in s: from the summary, or from the chunks scanned so far."""
+        """(first, last) log_time in s: from the summary, or (a file read front to back)
+        from the chunks' headers, stepping over their data."""
         if self.indexed:
             s = self.statistics
             return None if not s.message_count else (s.message_start_time / 1e9, s.message_end_time / 1e9)
+        if not self._scanned:
+            for _ in self._scan(1 << 63, -(1 << 63)):  # an empty window: every chunk stepped over
+                pass
+            self._end_of_scan()
         lo, hi = self._seen
         return None if lo is None else (lo / 1e9, hi / 1e9)
 
@@ -553,9 +558,15 @@ class LogFile:
 
     # ------------------------------------------------------------------ data
 
-    def _chunk_records(self, lo: int, hi: int, cids: set[int] | None) -> Iterator[bytes]:
+    def _chunk_records(self, lo: int, hi: int, cids: set[int] | None):
+        """(records, message index) of each chunk that can hold [lo, hi] and a channel of ``cids``.
+
+        The message index is ``{channel: (log_time, offset)}`` from the chunk's MessageIndex
+        records (None for a file read front to back, or where they do not parse).
+        """
         if not self.indexed:
-            yield from self._scan(lo, hi)
+            for records in self._scan(lo, hi):
+                yield records, None
             self._end_of_scan()
             return
         f = self._f
@@ -566,8 +577,8 @@ class LogFile:
                 continue
             try:
                 f.seek(ci.chunk_start_offset)
-                raw = f.read(ci.chunk_length)
-                if len(raw) != ci.chunk_length or raw[0] != Opcode.CHUNK:
+                raw = f.read(ci.chunk_length + ci.message_index_length)
+                if len(raw) < ci.chunk_length or raw[0] != Opcode.CHUNK:
                     raise ValueError("chunk index points at no chunk")
                 ch = _chunk_head(raw[9:9 + 4096], 9)
                 data = raw[ch.data_offset:ch.data_offset + ch.data_length]
@@ -577,7 +588,7 @@ class LogFile:
             except Exception:  # noqa: BLE001 - a damaged chunk ends the data, as for a cut file
                 self.complete = False
                 return
-            yield records
+            yield records, _message_index(raw, ci, cids)
 
     def _select(self, topics, scene: bool) -> list[str]:
         names = self.topic_names(scene=True)
@@ -597,15 +608,20 @@ class LogFile:
         want = set(names)
         cids = {cid for cid, ch in self.channels.items() if ch.topic in want} if self.indexed else None
         counters = dict.fromkeys(names, 0)
-        for records in self._chunk_records(lo, hi, cids):
-            w = _Walker(self.schemas, self.channels)
-            w.walk_safe(records)
+        for records, index in self._chunk_records(lo, hi, cids):
+            decoded = self._decode_indexed(records, index, cids, lo, hi) if index is not None else None
+            failed = False
+            if decoded is None:  # no message index (or it does not match): walk the records
+                w = _Walker(self.schemas, self.channels)
+                w.walk_safe(records)
+                failed = w.failed
+                decoded = []
+                for cid, parts in w.parts.items():
+                    ch = self.channels.get(cid)
+                    if ch is not None and ch.topic in want:
+                        decoded.append((ch, *self._decode(ch, parts)))
             out = {}
-            for cid, parts in w.parts.items():
-                ch = self.channels.get(cid)
-                if ch is None or ch.topic not in want:
-                    continue
-                arrays, lt = self._decode(ch, parts)
+            for ch, arrays, lt in decoded:
                 if arrays is None:
                     continue
                 keep = None
@@ -625,7 +641,7 @@ class LogFile:
                         arrays = {k: np.concatenate([a0[k], arrays[k]]) for k in a0}
                         lt = np.concatenate([l0, lt])
                     out[ch.topic] = (arrays, lt)
-            if w.failed:
+            if failed:
                 self.complete = False
                 if out:
                     yield out
@@ -633,10 +649,58 @@ class LogFile:
             if out:
                 yield out
 
-    def _decode(self, ch: Channel, parts):
-        schema = self.schemas.get(ch.schema_id)
+    def _decode_indexed(self, records: bytes, index: dict, cids: set[int], lo: int, hi: int):
+        """[(channel, arrays, log_time)] of the wanted channels, located by the message index
+        (only the messages inside [lo, hi] are decoded); None when a located record is not
+        the message the index says (opcode, length, channel, log_time are checked)."""
+        buf = np.frombuffer(records, dtype=np.uint8)
+        out = []
+        for cid in sorted(cids):
+            if cid not in index:
+                continue
+            ch = self.channels[cid]
+            lt, off = index[cid]
+            if lt[0] < lo or lt[-1] > hi:
+                sel = (lt >= lo) & (lt <= hi)
+                lt, off = lt[sel], off[sel]
+            if not len(off):
+                continue
+            got = self._decode_at(ch, buf, off)
+            if got is None or not np.array_equal(got[1], lt):
+                return None
+            out.append((ch, *got))
+        return out
+
+    def _decode_at(self, ch: Channel, buf: np.ndarray, off: np.ndarray):
+        """(arrays, log_time) of the Message records at ``off`` in ``buf``; None if they are not."""
+        if off[-1] + 9 + 22 > len(buf) or off[0] < 0:
+            return None
+        length = int.from_bytes(buf[off[0] + 1:off[0] + 9].tobytes(), "little")
+        width = 9 + length
+        if int(off.max()) + width > len(buf) or length < 22:
+            return None
+        # every record as one row (a gather of rows from a sliding view: no index arrays)
+        rows = np.lib.stride_tricks.sliding_window_view(buf, min(width, len(buf)))[off]
+        head = rows[:, :23]
+        ok = ((head[:, 0] == Opcode.MESSAGE)
+              & (np.ascontiguousarray(head[:, 9:11]).view("<u2")[:, 0] == ch.id))
+        if not ok.all():
+            return None
+        lengths = np.ascontiguousarray(head[:, 1:9]).view("<u8")[:, 0]
+        lt = np.ascontiguousarray(head[:, 15:23]).view("<u8")[:, 0].astype(np.int64)
+        if self._is_mine(ch) and self.decoder != "protobuf" and np.all(lengths == length):
+            arrays = _fast_decode_rows(ch.topic, rows[:, _MSG_PAYLOAD:])
+            if arrays is not None:
+                return arrays, lt
+        if int((off + 9 + lengths).max()) > len(buf):
+            return None
+        parts = [(buf, int(o), 0, 1) for o in off]
+        return self._decode(ch, parts)[0], lt
+
+    def _is_mine(self, ch: Channel) -> bool:
         mine = self._mine.get(ch.id)
         if mine is None:
+            schema = self.schemas.get(ch.schema_id)
             mine = self._mine[ch.id] = (
                 ch.topic in TOPICS
                 and ch.message_encoding == proto.MESSAGE_ENCODING
@@ -645,6 +709,11 @@ class LogFile:
                 and schema.name == proto.message_name(ch.topic)
                 and schema.data == proto.file_descriptor_set(ch.topic)
             )
+        return mine
+
+    def _decode(self, ch: Channel, parts):
+        schema = self.schemas.get(ch.schema_id)
+        mine = self._is_mine(ch)
         lt = np.ascontiguousarray(_views(parts, 23)[:, 15:23]).view("<u8")[:, 0].astype(np.int64)
         if self.decoder != "protobuf" and mine:
             arrays = _fast_decode(ch.topic, parts)
@@ -737,6 +806,31 @@ class LogFile:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _message_index(raw: bytes, ci: ChunkIndex, cids: set[int] | None) -> dict | None:
+    """``{channel: (log_time, offset)}`` from the MessageIndex records after a chunk (``raw``
+    starts at the chunk); None when they are missing or do not parse."""
+    out = {}
+    base = ci.chunk_start_offset
+    for cid, at in ci.message_index_offsets.items():
+        if cids is not None and cid not in cids:
+            continue
+        pos = at - base
+        if pos < ci.chunk_length or pos + 15 > len(raw) or raw[pos] != Opcode.MESSAGE_INDEX:
+            return None
+        (length,) = struct.unpack_from("<Q", raw, pos + 1)
+        channel, n = struct.unpack_from("<HI", raw, pos + 9)
+        if channel != cid or n % 16 or 6 + n > length or pos + 15 + n > len(raw):
+            return None
+        pairs = np.frombuffer(raw, dtype="<u8", count=n // 8, offset=pos + 15).reshape(-1, 2)
+        lt, off = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+        if len(off) > 1 and np.any(np.diff(off) <= 0):  # keep file order
+            order = np.argsort(off, kind="stable")
+            lt, off = lt[order], off[order]
+        if len(off):
+            out[cid] = (lt, off)
+    return out
 
 
 def _concat(blocks: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
@@ -844,6 +938,27 @@ def _fast_decode(topic: str, parts) -> dict[str, np.ndarray] | None:
         return None  # messages of different sizes: not the fixed layout
     records = _views(parts, _MSG_PAYLOAD + size)
     return codec.decode(np.ascontiguousarray(records[:, _MSG_PAYLOAD:]).reshape(-1))
+
+
+def _fast_decode_rows(topic: str, rows: np.ndarray) -> dict[str, np.ndarray] | None:
+    """numpy decode of (n, payload size) message payloads of one size; None if not the layout."""
+    codec = _codec_for_size(topic, rows.shape[1])
+    if codec is None:
+        return None
+    return codec.decode(np.ascontiguousarray(rows).reshape(-1))
+
+
+def _codec_for_size(topic: str, size: int) -> proto.TopicCodec | None:
+    """The codec of ``topic`` whose messages are ``size`` bytes (infers the alpha length)."""
+    alpha = [name for name, k in TOPICS[topic].items() if k == "alpha"]
+    n_alpha = 1
+    if alpha:
+        extra = size - proto.message_dtype(topic, 1).itemsize
+        if extra < 0 or extra % (8 * len(alpha)):
+            return None
+        n_alpha = 1 + extra // (8 * len(alpha))
+    codec = _codec(topic, n_alpha)
+    return codec if codec is not None and codec.size == size else None
 
 
 def _is_repeated(fd) -> bool:

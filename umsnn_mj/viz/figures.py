@@ -180,17 +180,168 @@ def _same(a, b) -> bool:
             and np.allclose(a[0], b[0]) and np.allclose(a[1], b[1], equal_nan=True))
 
 
-def _draw(spec: FigureSpec, logs: Sequence[RunLog], labels: list[str], plant: str):
+# ---------------------------------------------------------------------------- decimation
+
+FIG_WIDTH_IN = 7.0
+DPI = 150
+COLUMNS = int(FIG_WIDTH_IN * DPI)  # pixel columns of the figure: no axes is wider
+MAX_POINTS = 200_000  # a series up to this many samples is drawn as logged, sample for sample
+
+
+class Envelope:
+    """A series folded, piece by piece, into per-pixel-column min/max (memory: ``columns``).
+
+    While it holds at most ``max_points`` samples it keeps them all (and draws them as
+    they are); past that, the time range ``[t0, t1]`` is cut into ``columns`` equal
+    columns and each keeps only its smallest and largest finite sample (and their
+    times), drawn in time order: the envelope a plotting tool draws for a long series,
+    so a one-sample spike stays visible. Non-finite samples are dropped once folded.
+    """
+
+    def __init__(self, t0: float, t1: float, *, columns: int = COLUMNS, max_points: int = MAX_POINTS):
+        self.t0, self.t1 = float(t0), float(t1)
+        self.columns = int(columns)
+        self.max_points = int(max_points)
+        self._raw: list[tuple[np.ndarray, np.ndarray]] | None = []
+        self._n = 0
+        self.decimated = False
+
+    def add(self, t: np.ndarray, y: np.ndarray) -> None:
+        t, y = np.asarray(t, float), np.asarray(y, float)
+        if not len(t):
+            return
+        if self._raw is not None:
+            self._raw.append((t, y))
+            self._n += len(t)
+            if self._n <= self.max_points:
+                return
+            raw, self._raw = self._raw, None
+            self._start_bins()
+            for tr, yr in raw:
+                self._fold(tr, yr)
+            return
+        self._fold(t, y)
+
+    def _start_bins(self) -> None:
+        self.decimated = True
+        n = self.columns
+        self._ymin, self._ymax = np.full(n, np.inf), np.full(n, -np.inf)
+        self._tmin, self._tmax = np.zeros(n), np.zeros(n)
+
+    def _fold(self, t: np.ndarray, y: np.ndarray) -> None:
+        ok = np.isfinite(y) & np.isfinite(t)
+        if not ok.all():
+            t, y = t[ok], y[ok]
+        if not len(t):
+            return
+        span = self.t1 - self.t0
+        col = np.zeros(len(t), np.int64) if span <= 0 else np.clip(
+            ((t - self.t0) / span * self.columns).astype(np.int64), 0, self.columns - 1)
+        if len(col) > 1 and np.any(col[1:] < col[:-1]):  # not in time order: group the columns
+            order = np.argsort(col, kind="stable")
+            t, y, col = t[order], y[order], col[order]
+        cuts = (np.flatnonzero(col[1:] != col[:-1]) + 1).tolist()  # few: a piece spans few columns
+        ymin, ymax, tmin, tmax = self._ymin, self._ymax, self._tmin, self._tmax
+        for a, b in zip([0, *cuts], [*cuts, len(col)]):
+            c = col[a]
+            seg = y[a:b]
+            i, j = a + int(seg.argmin()), a + int(seg.argmax())
+            if y[i] < ymin[c]:
+                ymin[c], tmin[c] = y[i], t[i]
+            if y[j] > ymax[c]:
+                ymax[c], tmax[c] = y[j], t[j]
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, y) to draw: the samples themselves, or two points per filled column."""
+        if self._raw is not None:
+            if len(self._raw) == 1:
+                return self._raw[0]
+            if not self._raw:
+                return np.empty(0), np.empty(0)
+            return (np.concatenate([t for t, _ in self._raw]), np.concatenate([y for _, y in self._raw]))
+        filled = np.flatnonzero(np.isfinite(self._ymin))
+        tmin, tmax = self._tmin[filled], self._tmax[filled]
+        ymin, ymax = self._ymin[filled], self._ymax[filled]
+        swap = tmax < tmin
+        t = np.stack([np.where(swap, tmax, tmin), np.where(swap, tmin, tmax)], axis=1).reshape(-1)
+        y = np.stack([np.where(swap, ymax, ymin), np.where(swap, ymin, ymax)], axis=1).reshape(-1)
+        return t, y
+
+
+_PLOTTED_TOPICS = ("/state", "/reference", "/errors", "/control", "/nn")  # what the specs read
+
+
+def _curves_of_pieces(pieces, specs, t0: float, t1: float, *, columns: int, max_points: int):
+    """{(spec number, panel, series): (t, y) or None} from an iterable of RunLogs (pieces)."""
+    acc: dict = {}
+    seen: dict = {}
+    for piece in pieces:
+        for spec in specs:
+            for p, panel in enumerate(spec.panels):
+                for k, s in enumerate(panel.series):
+                    key = (spec.number, p, k)
+                    got = s.get(piece)
+                    if got is None:
+                        seen.setdefault(key, False)
+                        continue
+                    seen[key] = True
+                    env = acc.get(key)
+                    if env is None:
+                        env = acc[key] = Envelope(t0, t1, columns=columns, max_points=max_points)
+                    env.add(*got)
+    return {key: (acc[key].result() if ok else None) for key, ok in seen.items()}
+
+
+def _curves_of_log(log: RunLog, specs, *, columns: int = COLUMNS, max_points: int = MAX_POINTS):
+    t = log.topics.get("/state", {}).get("t", np.empty(0))
+    t0, t1 = (float(t[0]), float(t[-1])) if len(t) else (0.0, 0.0)
+    return _curves_of_pieces([log], specs, t0, t1, columns=columns, max_points=max_points)
+
+
+def _curves_of_file(path, specs, *, start=None, end=None, columns: int = COLUMNS,
+                    max_points: int = MAX_POINTS) -> tuple[RunLog, dict]:
+    """Stream the log at ``path`` (window ``[start, end]``) into the curves of ``specs``.
+
+    Returns a RunLog holding the log's metadata (no samples) and the curves.
+    """
+    from umsnn_mj.log.reader import _empty_like, open_log
+
+    with open_log(path) as lf:
+        meta = RunLog(path=lf.path, topics={}, config=lf.config, status=lf.status,
+                      attachments={}, complete=lf.complete)
+        if specs is None:
+            specs = figure_specs(_check_plants([meta]))
+        topics = [tp for tp in lf.topic_names() if tp in _PLOTTED_TOPICS]
+        span = lf.time_range() or (0.0, 0.0)
+        t0 = span[0] if start is None else max(float(start), span[0])
+        t1 = span[1] if end is None else min(float(end), span[1])
+
+        def pieces():
+            n = 0
+            for piece in lf.iter_chunks(topics, start=start, end=end):
+                n += 1
+                yield RunLog(path=lf.path, topics=piece, config=meta.config)
+            if not n:
+                yield RunLog(path=lf.path, topics={tp: _empty_like(tp) for tp in topics},
+                             config=meta.config)
+
+        curves = _curves_of_pieces(pieces(), specs, t0, max(t1, t0), columns=columns,
+                                   max_points=max_points)
+        meta.complete = lf.complete
+    return meta, curves
+
+
+def _draw(spec: FigureSpec, curves: Sequence[dict], labels: list[str], plant: str):
     from matplotlib.figure import Figure
 
     n = len(spec.panels)
-    fig = Figure(figsize=(7.0, 2.4 + 2.0 * n), layout="constrained")
+    fig = Figure(figsize=(FIG_WIDTH_IN, 2.4 + 2.0 * n), layout="constrained")
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     drawn = False
-    single = len(logs) == 1
-    for ax, panel in zip(axes, spec.panels):
-        for s in panel.series:
-            got = [s.get(log) for log in logs]
+    single = len(curves) == 1
+    for p, (ax, panel) in enumerate(zip(axes, spec.panels)):
+        for k, s in enumerate(panel.series):
+            got = [c.get((spec.number, p, k)) for c in curves]
             if s.reference and not single and all(_same(got[0], g) for g in got[1:]):
                 ax.plot(got[0][0], got[0][1], color="k", linewidth=1.4, label=s.name)
                 drawn = True
@@ -217,6 +368,30 @@ def _draw(spec: FigureSpec, logs: Sequence[RunLog], labels: list[str], plant: st
     return fig if drawn else None
 
 
+def _check_formats(formats) -> tuple[str, ...]:
+    formats = tuple(str(f).lower().lstrip(".") for f in formats)
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise ConfigError(f"figure format {', '.join(bad) or '(none)'}: allowed {', '.join(FORMATS)}")
+    return formats
+
+
+def _write(plant: str, curves: list[dict], names: list[str], out_dir, formats) -> list[Path]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for spec in figure_specs(plant):
+        fig = _draw(spec, curves, names, plant)
+        if fig is None:
+            continue
+        for fmt in formats:
+            path = out_dir / f"{spec.stem}.{fmt}"
+            fig.savefig(path, format=fmt, dpi=DPI, metadata=_SAVE_META[fmt])
+            written.append(path)
+        fig.clear()
+    return written
+
+
 def plot_logs(logs: Sequence[RunLog], out_dir, *, formats: Sequence[str] = ("png", "pdf"),
               labels: Sequence[str] | None = None) -> list[Path]:
     """Write the paper's figures for ``logs`` (all of one plant) into ``out_dir``.
@@ -224,32 +399,33 @@ def plot_logs(logs: Sequence[RunLog], out_dir, *, formats: Sequence[str] = ("png
     Returns the written files, e.g. ``fig03_tracking.png``, in figure order. A
     figure whose topics no log has (e.g. ``/nn`` in a baseline run) is skipped.
     ``labels`` name the logs in legends and titles (default: each run's preset).
-    Logs of different plants raise :class:`~umsnn_mj.errors.LogError`.
+    Logs of different plants raise :class:`~umsnn_mj.errors.LogError`. A series of
+    more than :data:`MAX_POINTS` samples is drawn as its per-pixel-column min/max
+    envelope (:class:`Envelope`); shorter ones sample for sample.
     """
     logs = list(logs)
     plant = _check_plants(logs)
     names = _labels(logs, labels)
-    formats = tuple(str(f).lower().lstrip(".") for f in formats)
-    bad = [f for f in formats if f not in FORMATS]
-    if bad or not formats:
-        raise ConfigError(f"figure format {', '.join(bad) or '(none)'}: allowed {', '.join(FORMATS)}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for spec in figure_specs(plant):
-        fig = _draw(spec, logs, names, plant)
-        if fig is None:
-            continue
-        for fmt in formats:
-            path = out_dir / f"{spec.stem}.{fmt}"
-            fig.savefig(path, format=fmt, dpi=150, metadata=_SAVE_META[fmt])
-            written.append(path)
-        fig.clear()
-    return written
+    formats = _check_formats(formats)
+    specs = figure_specs(plant)
+    return _write(plant, [_curves_of_log(log, specs) for log in logs], names, out_dir, formats)
 
 
-def plot_files(paths: Sequence, out_dir, **kw) -> list[Path]:
-    """:func:`plot_logs` on the logs at ``paths`` (read with :func:`umsnn_mj.log.read_log`)."""
-    from umsnn_mj.log import read_log
+def plot_files(paths: Sequence, out_dir, *, formats: Sequence[str] = ("png", "pdf"),
+               labels: Sequence[str] | None = None, start: float | None = None,
+               end: float | None = None) -> list[Path]:
+    """:func:`plot_logs` on the logs at ``paths``, streamed: memory independent of their length.
 
-    return plot_logs([read_log(p) for p in paths], out_dir, **kw)
+    Each log is read piece by piece (:meth:`umsnn_mj.log.LogFile.iter_chunks`, only the
+    plotted topics, only the window ``[start, end]`` s when given) and folded into
+    the curves as it goes; the figures are those :func:`plot_logs` draws from the
+    whole logs.
+    """
+    formats = _check_formats(formats)
+    metas, curves = [], []
+    for p in paths:
+        meta, c = _curves_of_file(p, None, start=start, end=end)
+        metas.append(meta)
+        curves.append(c)
+    plant = _check_plants(metas)
+    return _write(plant, curves, _labels(metas, labels), out_dir, formats)

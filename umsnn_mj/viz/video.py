@@ -419,118 +419,203 @@ def _check_size(width: int, height: int) -> None:
 # entry points
 # ---------------------------------------------------------------------------
 
-@dataclass
-class _Streams:
-    t_frames: np.ndarray
-    q: np.ndarray  # (F, 2) drawn (non-finite rows filled forward)
-    q_d: np.ndarray | None
-    err: np.ndarray | None  # (F, 2) raw
-    tau: np.ndarray | None  # (F,) raw
-    q0: np.ndarray
+def _check_speed(speed: float) -> float:
+    try:
+        v = float(speed)
+    except (TypeError, ValueError):
+        raise ConfigError(f"speed {speed!r}: must be a positive number (simulated s per video s)") from None
+    if not (v > 0) or not math.isfinite(v):
+        raise ConfigError(f"speed {speed!r}: must be a positive number (simulated s per video s)")
+    return v
 
 
-def _streams(log: RunLog, fps: float) -> _Streams:
-    state = _topic(log, "/state", "q")
-    if state is None:
-        raise LogError(f"log {log.path}: no /state samples to render")
-    t_s, q = state
-    t0 = float(t_s[0])
-    n = frame_count(float(t_s[-1] - t0), fps)
-    t_frames = t0 + np.arange(n) / fps
-    q_f = _ffill(q)
-    out = _Streams(t_frames=t_frames, q=q_f[sample_indices(t_s, t_frames)], q_d=None,
-                   err=None, tau=None, q0=q_f[0])
-    ref = _topic(log, "/reference", "q_d")
-    if ref is not None:
-        t_r, q_d = ref
-        out.q_d = _ffill(q_d)[sample_indices(t_r, t_frames)]
-    errs = _topic(log, "/errors", "q_tilde")
-    if errs is not None:
-        out.err = errs[1][sample_indices(errs[0], t_frames)]
-    elif ref is not None:
-        out.err = q[sample_indices(t_s, t_frames)] - ref[1][sample_indices(ref[0], t_frames)]
-    ctl = _topic(log, "/control", "tau")
-    if ctl is not None:
-        out.tau = np.asarray(ctl[1]).reshape(len(ctl[0]), -1)[:, 0][sample_indices(ctl[0], t_frames)]
-    return out
+def frame_times(t_first: float, t_last: float, *, fps: float, speed: float = 1.0,
+                start: float | None = None, end: float | None = None) -> np.ndarray:
+    """Simulated times of the video's frames: ``a + k * speed / fps`` for k = 0 .. n - 1.
+
+    ``[a, b]`` is the window ``[start, end]`` (default: the first and last ``/state``
+    samples, ``t_first`` and ``t_last``) and ``n = frame_count((b - a) / speed, fps)``:
+    frame k is shown at video time k / fps.
+    """
+    speed = _check_speed(speed)
+    a = float(t_first if start is None else start)
+    b = float(t_last if end is None else end)
+    if b < a:
+        raise ConfigError(f"render window [{a:g}, {b:g}] s: the end is before the start")
+    n = frame_count((b - a) / speed, fps)
+    return a + np.arange(n) * (speed / fps)
 
 
-def _overlay_lines(plant_name: str, preset: str, k: int, s: _Streams, q_raw: np.ndarray,
+_STREAMS = {  # what a frame shows: key -> (topic, field, fill non-finite rows forward)
+    "q": ("/state", "q", True),
+    "q_d": ("/reference", "q_d", True),
+    "err": ("/errors", "q_tilde", False),
+    "q_raw": ("/state", "q", False),
+    "qd_raw": ("/reference", "q_d", False),
+    "tau": ("/control", "tau", False),
+}
+
+
+class _Sampler:
+    """One logged field sampled at frame times, piece by piece: the last sample at or before."""
+
+    def __init__(self, ffill: bool):
+        self.ffill = ffill
+        self.t_last: np.ndarray | None = None  # the last row seen (t, value)
+        self.v_last: np.ndarray | None = None
+        self.finite: np.ndarray | None = None  # the last finite row (ffill)
+
+    def feed(self, t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """This piece with the previous piece's last row in front (what frames may use)."""
+        v = np.asarray(v, dtype=float)
+        if self.ffill and len(v):
+            if self.finite is not None:
+                v = _ffill(np.concatenate([self.finite[None], v]))[1:]
+            else:
+                v = _ffill(v)
+            self.finite = v[-1].copy()
+        if self.t_last is not None:
+            t = np.concatenate([self.t_last, t])
+            v = np.concatenate([self.v_last, v])
+        if len(t):
+            self.t_last, self.v_last = t[-1:].copy(), v[-1:].copy()
+        return t, v
+
+
+def _frame_values(pieces, t_frames: np.ndarray, have: set[str]):
+    """Yield (k, {key: value}) for every frame time, in order, from time-aligned pieces.
+
+    A frame is decided once a sample after its time has been seen (or the data ended),
+    so its value is the last sample at or before it, as :func:`sample_indices` picks.
+    """
+    keys = [k for k, (tp, _, _) in _STREAMS.items() if tp in have]
+    if "err" in keys:
+        keys = [k for k in keys if k not in ("q_raw", "qd_raw")]
+    samplers = {k: _Sampler(_STREAMS[k][2]) for k in keys}
+    buffered: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    k = 0
+    n = len(t_frames)
+
+    def emit(upto: int):
+        out = {}
+        for key, (t, v) in buffered.items():
+            if len(t):
+                out[key] = v[sample_indices(t, t_frames[k:upto])]
+        return out
+
+    for piece in pieces:
+        last = None
+        for key in keys:
+            tp, fld, _ = _STREAMS[key]
+            rec = piece.get(tp)
+            if rec is None or fld not in rec:
+                continue
+            v = np.asarray(rec[fld], dtype=float)
+            if key == "tau":
+                v = v.reshape(len(v), -1)[:, 0]
+            buffered[key] = samplers[key].feed(np.asarray(rec["t"], dtype=float), v)
+            if key == "q" and len(rec["t"]):
+                last = float(rec["t"][-1])
+        if last is None:
+            continue
+        upto = int(np.searchsorted(t_frames + _EPS_T, last, side="left"))  # frames before `last`
+        if upto > k:
+            vals = emit(upto)
+            for i in range(upto - k):
+                yield k + i, {key: v[i] for key, v in vals.items()}
+            k = upto
+        if k >= n:
+            return
+    if k < n and "q" in buffered:
+        vals = emit(n)
+        for i in range(n - k):
+            yield k + i, {key: v[i] for key, v in vals.items()}
+
+
+def _overlay_lines(plant_name: str, preset: str, t: float, f: dict, q0: np.ndarray,
                    labels: tuple[str, str]) -> list[str]:
-    t = s.t_frames[k]
     lines = [f"t = {t:6.2f} s   {preset}"]
-    if s.err is not None:
-        e = s.err[k]
+    err = f.get("err")
+    if err is None and "q_raw" in f and "qd_raw" in f:
+        err = f["q_raw"] - f["qd_raw"]
+    if err is not None:
+        e = err
         if plant_name == "vibro-cart":
             lines.append(f"err {labels[0]} {_fmt(e[0])} rad  {labels[1]} {_fmt(100 * e[1], 2)} cm")
         else:
             lines.append(f"err {labels[0]} {_fmt(e[0])} rad  {labels[1]} {_fmt(e[1])} rad")
     if plant_name == "vibro-cart":
-        lines.append(f"x - x0 = {_fmt(100 * (q_raw[1] - s.q0[1]), 2)} cm")
-    if s.tau is not None:
-        lines.append(f"tau = {_fmt(float(s.tau[k]), 2)} N m")
-    if s.q_d is not None:
+        lines.append(f"x - x0 = {_fmt(100 * (f['q'][1] - q0[1]), 2)} cm")
+    if f.get("tau") is not None:
+        lines.append(f"tau = {_fmt(float(f['tau']), 2)} N m")
+    if f.get("q_d") is not None:
         lines.append("green ghost: reference q_d")
     return lines
 
 
+@dataclass
+class _Plan:
+    """What to render: the log's metadata, the frame times and where the samples come from."""
+
+    meta: RunLog  # config, attachments (no samples needed)
+    t_frames: np.ndarray
+    q0: np.ndarray  # the first /state sample (the cart's start marker)
+    have: set  # topics present
+    pieces: object  # () -> iterable of time-aligned pieces
+
+
+_FRAME_TOPICS = ("/state", "/reference", "/errors", "/control")
+
+
+def _plan_of_log(log: RunLog, fps: float, speed: float = 1.0, start=None, end=None) -> _Plan:
+    state = _topic(log, "/state", "q")
+    if state is None:
+        raise LogError(f"log {log.path}: no /state samples to render")
+    t_s, q = state
+    t_frames = frame_times(float(t_s[0]), float(t_s[-1]), fps=fps, speed=speed, start=start, end=end)
+    have = {tp for tp in _FRAME_TOPICS if _topic(log, tp, "t") is not None}
+    return _Plan(meta=log, t_frames=t_frames, q0=_ffill(q[:1])[0], have=have,
+                 pieces=lambda: [log.topics])
+
+
 def render_frames(log: RunLog, *, fps: float = 30, width: int = 640, height: int = 480,
                   camera: str | None = None, fast: bool = True, ghost: bool = True,
-                  overlay: bool = True):
+                  overlay: bool = True, speed: float = 1.0, start: float | None = None,
+                  end: float | None = None):
     """Yield the video's frames, (height, width, 3) uint8, one per frame time (no encoding).
 
     Frame count and times as in :func:`render_log`. The same array is reused for
     every frame: copy it to keep it.
     """
     _check_size(width, height)
-    s = _streams(log, fps)
-    scene = LogScene(log, width=width, height=height, camera=camera, fast=fast, ghost=ghost)
+    yield from _render_plan(_plan_of_log(log, fps, speed, start, end), width=width, height=height,
+                            camera=camera, fast=fast, ghost=ghost, overlay=overlay)
+
+
+def _render_plan(plan: _Plan, *, width: int, height: int, camera, fast: bool, ghost: bool,
+                 overlay: bool):
+    scene = LogScene(plan.meta, width=width, height=height, camera=camera, fast=fast, ghost=ghost)
     try:
-        scene.set_start(s.q0)
+        scene.set_start(plan.q0)
         ov = _Overlay(width, height) if overlay else None
-        preset = str(log.config.get("preset", ""))
+        preset = str(plan.meta.config.get("preset", ""))
         frame = np.empty((height, width, 3), np.uint8)
-        for k in range(len(s.t_frames)):
-            scene.render(s.q[k], None if s.q_d is None else s.q_d[k], out=frame)
+        for k, f in _frame_values(plan.pieces(), plan.t_frames, plan.have):
+            scene.render(f["q"], f.get("q_d"), out=frame)
             if ov is not None:
-                ov.draw(frame, _overlay_lines(scene.plant.name, preset, k, s, s.q[k],
-                                              scene.plant.labels))
+                ov.draw(frame, _overlay_lines(scene.plant.name, preset, float(plan.t_frames[k]), f,
+                                              plan.q0, scene.plant.labels))
             yield frame
     finally:
         scene.close()
 
 
-def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, height: int = 480,
-               camera: str | None = None, fast: bool = True, progress: bool = True,
-               ghost: bool = True, overlay: bool = True) -> dict:
-    """Render ``log`` to an mp4 at ``out_path``; return timing figures.
-
-    The video has ``floor(duration * fps) + 1`` frames at t = t0 + k / fps, where
-    ``duration`` is the time between the first and the last ``/state`` sample;
-    each frame shows the last sample logged at or before its time. ``camera``
-    defaults to ``"top"`` for the arm and ``"follow"`` (tracks the cart) for the
-    cart. ``width`` and ``height`` must be even (yuv420p).
-
-    Returns ``{"path", "frames", "seconds", "setup_seconds", "render_fps",
-    "encode_fps", "fps", "width", "height", "camera", "fast"}``: ``seconds`` is
-    the wall time of the whole call, ``fps`` frames per wall second end to end
-    (setup included), ``setup_seconds`` loading the model, making the GL context
-    and the first frame, ``render_fps`` frames per second of rendering alone
-    after that (scene, GL, overlay), ``encode_fps`` frames per second of the
-    time the caller waited on the encoder (queueing frames, finishing the file);
-    ffmpeg encodes in its own process in parallel with rendering, so this is high
-    unless encoding is the bottleneck. :func:`bench_render` measures the
-    encoder's own throughput.
-    """
+def _encode(plan: _Plan, out_path, *, fps: float, width: int, height: int, camera, fast: bool,
+            progress: bool, ghost: bool, overlay: bool, t_start: float) -> dict:
     out_path = Path(out_path)
-    if out_path.suffix.lower() != ".mp4":
-        raise ConfigError(f"video path {str(out_path)!r}: must end in .mp4")
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    _check_size(width, height)
-    t_start = time.perf_counter()
-    n = len(_streams(log, fps).t_frames)
-    gen = render_frames(log, fps=fps, width=width, height=height, camera=camera, fast=fast,
-                        ghost=ghost, overlay=overlay)
+    n = len(plan.t_frames)
+    gen = _render_plan(plan, width=width, height=height, camera=camera, fast=fast, ghost=ghost,
+                       overlay=overlay)
     enc = None
     t_render = t_encode = 0.0
     frames = 0
@@ -540,6 +625,7 @@ def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, heig
         t0 = time.perf_counter()
         frame = next(gen)  # model, GL context, first frame: errors surface before the bar
         t_setup = time.perf_counter() - t0
+        t_first = time.perf_counter() - t_start
         enc = _Encoder(out_path, width=width, height=height, fps=fps)
         with tqdm(total=n, unit="frame", desc=f"render {out_path.name}", disable=not progress,
                   leave=False) as bar:
@@ -566,21 +652,103 @@ def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, heig
         "frames": frames,
         "seconds": seconds,
         "setup_seconds": t_setup,
+        "first_frame_seconds": t_first,
         "render_fps": (frames - 1) / t_render if t_render > 0 else float("inf"),
         "encode_fps": frames / t_encode if t_encode > 0 else float("inf"),
         "fps": frames / seconds if seconds > 0 else float("inf"),
         "width": width,
         "height": height,
-        "camera": (camera or DEFAULT_CAMERAS.get(log.plant, "")),
+        "camera": (camera or DEFAULT_CAMERAS.get(plan.meta.plant, "")),
         "fast": fast,
+        "t_first": float(plan.t_frames[0]),
+        "t_last": float(plan.t_frames[-1]),
     }
 
 
-def render_file(log_path, out_path, **kw) -> dict:
-    """:func:`render_log` on the log at ``log_path`` (read with :func:`umsnn_mj.log.read_log`)."""
-    from umsnn_mj.log import read_log
+def _check_out(out_path) -> Path:
+    out_path = Path(out_path)
+    if out_path.suffix.lower() != ".mp4":
+        raise ConfigError(f"video path {str(out_path)!r}: must end in .mp4")
+    return out_path
 
-    return render_log(read_log(log_path), out_path, **kw)
+
+def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, height: int = 480,
+               camera: str | None = None, fast: bool = True, progress: bool = True,
+               ghost: bool = True, overlay: bool = True, speed: float = 1.0,
+               start: float | None = None, end: float | None = None) -> dict:
+    """Render ``log`` to an mp4 at ``out_path``; return timing figures.
+
+    The video has ``floor((end - start) / speed * fps) + 1`` frames, frame k at
+    simulated time ``start + k * speed / fps`` (:func:`frame_times`; ``speed``
+    simulated seconds per video second); ``start`` and ``end`` default to the first
+    and last ``/state`` samples. Each frame shows the last sample logged at or
+    before its time. ``camera`` defaults to ``"top"`` for the arm and ``"follow"``
+    (tracks the cart) for the cart. ``width`` and ``height`` must be even (yuv420p).
+
+    Returns ``{"path", "frames", "seconds", "setup_seconds", "first_frame_seconds",
+    "render_fps", "encode_fps", "fps", "width", "height", "camera", "fast",
+    "t_first", "t_last"}``: ``seconds`` is the wall time of the whole call,
+    ``first_frame_seconds`` from the call to the first frame rendered, ``fps``
+    frames per wall second end to end (setup included), ``setup_seconds`` loading
+    the model, making the GL context and the first frame, ``render_fps`` frames
+    per second of rendering alone after that (scene, GL, overlay), ``encode_fps``
+    frames per second of the time the caller waited on the encoder (queueing
+    frames, finishing the file); ffmpeg encodes in its own process in parallel with
+    rendering, so this is high unless encoding is the bottleneck.
+    :func:`bench_render` measures the encoder's own throughput.
+    """
+    t_start = time.perf_counter()
+    out_path = _check_out(out_path)
+    _check_size(width, height)
+    plan = _plan_of_log(log, fps, speed, start, end)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    return _encode(plan, out_path, fps=fps, width=width, height=height, camera=camera, fast=fast,
+                   progress=progress, ghost=ghost, overlay=overlay, t_start=t_start)
+
+
+def render_file(log_path, out_path, *, fps: float = 30, width: int = 640, height: int = 480,
+                camera: str | None = None, fast: bool = True, progress: bool = True,
+                ghost: bool = True, overlay: bool = True, speed: float = 1.0,
+                start: float | None = None, end: float | None = None) -> dict:
+    """:func:`render_log` of the log at ``log_path``, streamed from the file.
+
+    Only the frames' window is read (through the log's chunk index), one piece at
+    a time (:meth:`umsnn_mj.log.LogFile.iter_chunks`), so memory does not grow with
+    the log's length; the frames are those :func:`render_log` draws from the whole log.
+    """
+    from umsnn_mj.log.reader import open_log
+
+    t_start = time.perf_counter()
+    out_path = _check_out(out_path)
+    _check_size(width, height)
+    speed = _check_speed(speed)
+    with open_log(log_path) as lf:
+        plan = _plan_of_file(lf, fps=fps, speed=speed, start=start, end=end)
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        return _encode(plan, out_path, fps=fps, width=width, height=height, camera=camera,
+                       fast=fast, progress=progress, ghost=ghost, overlay=overlay, t_start=t_start)
+
+
+def _plan_of_file(lf, *, fps: float, speed: float = 1.0, start=None, end=None) -> _Plan:
+    """The plan of a video of an open :class:`~umsnn_mj.log.LogFile`, its samples streamed."""
+    meta = RunLog(path=lf.path, topics={}, config=lf.config, status=lf.status,
+                  attachments=dict(lf.attachments), complete=lf.complete)
+    have = set(lf.topic_names()) & set(_FRAME_TOPICS)
+    span = lf.time_range()
+    first = lf.read(["/state"], end=span[0]) if span and "/state" in have else None
+    if first is None or not len(first["/state"]["t"]):
+        raise LogError(f"log {lf.path}: no /state samples to render")
+    t0, q0 = float(first["/state"]["t"][0]), _ffill(first["/state"]["q"][:1])[0]
+    t_frames = frame_times(t0, span[1], fps=fps, speed=speed, start=start, end=end)
+    if start is not None or end is not None:  # an empty window: one line, before any output
+        next(iter(lf.iter_chunks(["/state"], start=start, end=end)))
+    lead = max(1.0, 2 * speed / fps)  # s read before the first frame: its sample is at or before it
+    topics = [tp for tp in _FRAME_TOPICS if tp in have]
+
+    def pieces():
+        return lf.iter_chunks(topics, start=float(t_frames[0]) - lead, end=float(t_frames[-1]))
+
+    return _Plan(meta=meta, t_frames=t_frames, q0=q0, have=have, pieces=pieces)
 
 
 def format_render_stats(stats: dict) -> str:
