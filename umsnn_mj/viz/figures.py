@@ -377,6 +377,8 @@ def _check_formats(formats) -> tuple[str, ...]:
 
 
 def _write(plant: str, curves: list[dict], names: list[str], out_dir, formats) -> list[Path]:
+    import matplotlib
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -386,7 +388,8 @@ def _write(plant: str, curves: list[dict], names: list[str], out_dir, formats) -
             continue
         for fmt in formats:
             path = out_dir / f"{spec.stem}.{fmt}"
-            fig.savefig(path, format=fmt, dpi=DPI, metadata=_SAVE_META[fmt])
+            with matplotlib.rc_context({"svg.hashsalt": "umsnn_mj"}):  # SVG ids from a fixed salt
+                fig.savefig(path, format=fmt, dpi=DPI, metadata=_SAVE_META[fmt])
             written.append(path)
         fig.clear()
     return written

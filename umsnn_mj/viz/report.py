@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from umsnn_mj.errors import LogError
-from umsnn_mj.log import read_log
+from umsnn_mj.log import open_log, read_log
 
 ABOUT = 0.15  # the paper's "about": within +-15 %
 LONG_SECONDS = {"manipulator": 3600.0, "vibro-cart": 66.0}  # 1 h; ten 6.6 s cycles
@@ -241,10 +241,10 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
     logs, metrics = {}, {}
     for r in runs:
         path = _ensure(r, root, progress)
-        log = read_log(path)
-        metrics[r.name] = log_metrics(log)
+        with open_log(path) as lf:  # the status record alone: no samples read
+            metrics[r.name] = log_metrics(lf)
         if r.horizon == "paper":
-            logs[r.name] = log
+            logs[r.name] = read_log(path)
     figs = {}
     for plant, presets in PRESETS.items():
         # the working presets together; the literal one alone (its blow-up would squash the scale)
@@ -254,7 +254,8 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
         figs[plant] += plot_logs([logs[f"{plant}-paper-literal"]], root / "figures" / f"{plant}-literal",
                                  formats=formats, labels=["paper-literal"])
     extras = _extras(root, quick)
-    extras["hour_figure"] = _hour_figure(read_log(root / "manipulator-default-long" / "log.mcap"),
+    extras["hour_figure"] = _hour_figure(read_log(root / "manipulator-default-long" / "log.mcap",
+                                                  ["/state", "/reference", "/control"]),
                                          root / "figures" / "manipulator_hour.png")
     extras["figures"].append(extras["hour_figure"])
     text = _markdown(runs, metrics, figs, extras, root, quick)
