@@ -230,3 +230,16 @@ def test_info_cli_prints_it(run_log, capsys):
     assert main(["info", str(run_log)]) == 0
     out = capsys.readouterr().out
     assert os.fspath(run_log) in out and "finished" in out
+
+
+@needs_gl
+@pytest.mark.slow
+def test_bench_read_prints_every_figure(tmp_path, capsys):
+    from umsnn_mj.log.bench import bench_read
+
+    path = write_synthetic(tmp_path / "log.mcap", duration=3.0, dt=0.001)
+    r = bench_read(path)
+    assert r["render_window"]["frames"] == 91 and r["render_speed60"]["frames"] == 1
+    assert r["plot"]["peak_rss_mb"] > 0 and r["info"]["info_seconds"] > 0
+    out = capsys.readouterr().out
+    assert "info" in out and "plot" in out and "render --speed 60" in out

@@ -96,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep line (all cores vs one)")
     p.add_argument("--sweep-rollouts", type=int, default=8, help="rollouts per sweep measurement")
     p.add_argument("--sweep-duration", type=float, default=60.0, help="seconds per sweep rollout")
+    p.add_argument("--read", nargs="?", const="", default=None, metavar="LOG",
+                   help="only time reading LOG back (info, plot, a 60 s render window, render "
+                        "--speed 60); without LOG, on a fresh 1 h arm run (minutes, 1.5 GB, temporary)")
     p = sub.add_parser("sweep", help="run a study (grid, random, Monte-Carlo, variants) from a TOML spec")
     p.add_argument("spec", help="TOML spec (see README, 'Sweep specs')")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -230,6 +233,11 @@ def _dispatch(args) -> int:
                        duration=args.duration, seed=args.seed, out=args.out,
                        progress=not args.no_progress, video=args.video, log_rate=args.log_rate,
                        live=live)
+    if args.command == "bench" and args.read is not None:
+        from umsnn_mj.log.bench import bench_read
+
+        bench_read(args.read or None)
+        return 0
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
 

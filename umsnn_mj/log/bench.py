@@ -1,4 +1,5 @@
-"""How much a logged control step costs: ``python -m umsnn_mj.log.bench [n_steps]``.
+"""How much a logged control step costs: ``python -m umsnn_mj.log.bench [n_steps]``; and
+how long reading a long log back takes (:func:`bench_read`, ``umsnn-mj bench --read [LOG]``).
 
 Every step is 7 messages (one per topic). Measured in this process, on synthetic
 smooth signals (sines plus a little noise, so compression sees realistic data),
@@ -164,3 +165,114 @@ def bench_log_writer(n_steps: int = 60000, *, batch: int = 1000, alternatives: b
 
 if __name__ == "__main__":
     bench_log_writer(int(sys.argv[1]) if len(sys.argv) > 1 else 60000)
+
+
+# ---------------------------------------------------------------------------- reading back
+
+_CHILD = r"""
+import json, resource, sys, time
+t0 = time.perf_counter()
+what, args = sys.argv[1], json.loads(sys.argv[2])
+out = {}
+if what == "plot":
+    from umsnn_mj.viz.figures import plot_files
+    plot_files([args["log"]], args["out"], formats=("png",))
+elif what == "render":
+    from umsnn_mj.viz.video import render_file
+    s = render_file(args["log"], args["out"], progress=False, **args["kw"])
+    out = {k: s[k] for k in ("frames", "first_frame_seconds", "render_fps")}
+elif what == "info":
+    from umsnn_mj.log.info import log_info
+    out = {"info_seconds": log_info(args["log"])["seconds"]}
+out["call_seconds"] = time.perf_counter() - t0
+out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print("BENCH " + json.dumps(out))
+"""
+
+
+def _child(what: str, args: dict) -> dict:
+    """Run one measurement in a fresh Python (its own peak RSS); its figures plus the
+    process's wall time (start-up and imports included)."""
+    import json
+    import subprocess
+
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", _CHILD, what, json.dumps(args)],
+                          capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    line = next((x for x in proc.stdout.splitlines() if x.startswith("BENCH ")), None)
+    if proc.returncode or line is None:
+        from umsnn_mj.errors import UmsnnError
+
+        err = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise UmsnnError(f"bench --read {what}: the measurement failed: {err}")
+    out = json.loads(line[6:])
+    out["wall_seconds"] = wall
+    return out
+
+
+def bench_read(log_path=None, *, verbose: bool = True) -> dict:
+    """Time reading a long log back: plot, a 60 s render window, an hour at speed 60, info.
+
+    Each in a fresh Python process, so its peak RSS is its own. Without ``log_path``
+    the 1 h default arm run is made first (``umsnn-mj run manipulator --duration
+    3600``: minutes, about 1.5 GB) in a temporary folder, removed afterwards. The
+    render window is the log's last minute but one (``--start 3000 --end 3060`` on
+    the hour); the fast render is the whole log at ``--speed 60``.
+    """
+    import shutil
+
+    from umsnn_mj.log.reader import open_log
+
+    tmp = tempfile.mkdtemp(prefix="umsnn-bench-read-")
+    try:
+        if log_path is None:
+            import subprocess
+
+            run = os.path.join(tmp, "hour")
+            subprocess.run([sys.executable, "-m", "umsnn_mj.cli", "run", "manipulator", "--duration",
+                            "3600", "--no-progress", "--out", run], check=True, capture_output=True)
+            log_path = os.path.join(run, "log.mcap")
+        log_path = os.fspath(log_path)
+        with open_log(log_path) as lf:
+            span = lf.time_range()
+        if span is None:
+            from umsnn_mj.errors import LogError
+
+            raise LogError(f"{log_path}: no samples to read back")
+        t1 = span[1]
+        start = max(span[0], t1 - 600.0) if t1 >= 3060 else span[0]
+        window = (3000.0, 3060.0) if t1 >= 3060 else (start, min(t1, start + 60.0))
+        out = {"log": log_path, "bytes": os.path.getsize(log_path), "duration": t1 - span[0],
+               "window": window}
+        out["info"] = _child("info", {"log": log_path})
+        out["plot"] = _child("plot", {"log": log_path, "out": os.path.join(tmp, "figures")})
+        out["render_window"] = _child("render", {"log": log_path, "out": os.path.join(tmp, "window.mp4"),
+                                                 "kw": {"start": window[0], "end": window[1]}})
+        out["render_speed60"] = _child("render", {"log": log_path, "out": os.path.join(tmp, "fast.mp4"),
+                                                  "kw": {"speed": 60.0}})
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if verbose:
+        print(format_bench_read(out))
+    return out
+
+
+def format_bench_read(r: dict) -> str:
+    """The figures of :func:`bench_read`, one line each."""
+    a, b = r["window"]
+    i, p, w, f = r["info"], r["plot"], r["render_window"], r["render_speed60"]
+    lines = [
+        (f"reading back {r['log']} ({r['bytes'] / 1e9:.2f} GB, {r['duration']:.0f} s simulated); "
+         "each in a fresh process (wall: start-up and imports included)"),
+        (f"  info                 {i['info_seconds']:.2f} s reading (wall {i['wall_seconds']:.2f} s), "
+         f"peak RSS {i['peak_rss_mb']:.0f} MB"),
+        (f"  plot                 {p['call_seconds']:.1f} s (wall {p['wall_seconds']:.1f} s), "
+         f"peak RSS {p['peak_rss_mb']:.0f} MB"),
+        (f"  render {a:g}-{b:g} s  first frame {w['first_frame_seconds']:.2f} s, {w['frames']} frames "
+         f"in {w['call_seconds']:.1f} s ({w['render_fps']:.0f} fps), peak RSS {w['peak_rss_mb']:.0f} MB"),
+        (f"  render --speed 60    {f['frames']} frames ({(f['frames'] - 1) / 30:.0f} s of video at 30 fps) "
+         f"in {f['call_seconds']:.1f} s, first frame {f['first_frame_seconds']:.2f} s, "
+         f"peak RSS {f['peak_rss_mb']:.0f} MB"),
+    ]
+    return "\n".join(lines)
