@@ -239,7 +239,7 @@ def test_bench_read_prints_every_figure(tmp_path, capsys):
 
     path = write_synthetic(tmp_path / "log.mcap", duration=3.0, dt=0.001)
     r = bench_read(path)
-    assert r["render_window"]["frames"] == 91 and r["render_speed60"]["frames"] == 1
-    assert r["plot"]["peak_rss_mb"] > 0 and r["info"]["info_seconds"] > 0
+    assert r["render_window"]["frames"] == 91 and r["render_speed60"]["frames"] == 2  # floor(3 / 60 * 30) + 1
+    assert 50 < r["plot"]["peak_rss_mb"] < 2000 and r["info"]["info_seconds"] > 0
     out = capsys.readouterr().out
     assert "info" in out and "plot" in out and "render --speed 60" in out

@@ -185,7 +185,12 @@ elif what == "info":
     from umsnn_mj.log.info import log_info
     out = {"info_seconds": log_info(args["log"])["seconds"]}
 out["call_seconds"] = time.perf_counter() - t0
-out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+try:  # this process image's own peak (ru_maxrss can carry the parent's from before exec)
+    with open("/proc/self/status") as f:
+        hwm = next(int(x.split()[1]) for x in f if x.startswith("VmHWM:"))
+except (OSError, StopIteration):
+    hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+out["peak_rss_mb"] = hwm / 1024
 print("BENCH " + json.dumps(out))
 """
 
