@@ -207,3 +207,19 @@ def test_window_reads_only_the_chunks_it_needs(logs, monkeypatch):
         n_chunks = len(lf._chunks)
         lf.read(start=1.5, end=1.51)
     assert 1 <= len(calls) <= 2 < n_chunks
+
+
+def test_complete_log_locates_messages_by_its_message_index(logs, monkeypatch):
+    """Through the index no chunk's records are walked one by one; a cut file is walked."""
+    from umsnn_mj.log import reader
+
+    path, cut, t, data = logs
+    walked = []
+    real = reader._Walker.walk
+    monkeypatch.setattr(reader._Walker, "walk", lambda self, d: walked.append(1) or real(self, d))
+    log = read_log(path, start=0.5, end=1.5)
+    assert not walked
+    lt = _ns(t)
+    same(log["/errors"], expected(t, data, "/errors", np.flatnonzero((lt >= 5e8) & (lt <= 15e8))))
+    read_log(cut, start=0.5, end=1.5)
+    assert walked

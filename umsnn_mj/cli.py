@@ -333,9 +333,10 @@ def _check_partial(path, allow_partial: bool) -> None:
     with open_log(path) as lf:
         if lf.indexed or allow_partial:
             return
-        n = lf.count_messages().get("/state", 0)
-    raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {n} whole "
-                   f"steps: pass --allow-partial to use them")
+        span = lf.time_range()  # from the chunks' headers: no decoding
+    held = f"samples from t = {span[0]:.3f} to {span[1]:.3f} s" if span else "no whole chunk"
+    raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {held}: "
+                   f"pass --allow-partial to use them")
 
 
 if __name__ == "__main__":  # pragma: no cover
