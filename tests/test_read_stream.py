@@ -223,3 +223,36 @@ def test_complete_log_locates_messages_by_its_message_index(logs, monkeypatch):
     same(log["/errors"], expected(t, data, "/errors", np.flatnonzero((lt >= 5e8) & (lt <= 15e8))))
     read_log(cut, start=0.5, end=1.5)
     assert walked
+
+
+@pytest.mark.parametrize("indexes", ["all", "chunks only"])
+def test_other_writers_files_read_the_same(tmp_path, indexes):
+    """The mcap package's Writer (zstd, small chunks), with or without message indexes."""
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    t, data = make_steps(600)
+    kinds = IndexType.ALL if indexes == "all" else IndexType.CHUNK | IndexType.METADATA
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=4096, compression=CompressionType.ZSTD, index_types=kinds)
+        w.start(library="another-writer")
+        cids = {}
+        for tp in TOPICS:
+            sid = w.register_schema(proto.message_name(tp), "protobuf", proto.file_descriptor_set(tp))
+            cids[tp] = w.register_channel(tp, "protobuf", sid)
+        codecs = {tp: proto.TopicCodec(tp, N_ALPHA) for tp in TOPICS}
+        blobs = {tp: codecs[tp].encode(t, data[tp]).tobytes() for tp in TOPICS}
+        for i in range(len(t)):
+            lt = round(t[i] * 1e9)
+            for tp in TOPICS:
+                size = codecs[tp].size
+                w.add_message(cids[tp], lt, blobs[tp][i * size:(i + 1) * size], lt, sequence=i)
+        w.add_metadata("config", {"json": '{"plant": "manipulator"}'})
+        w.finish()
+    with open_log(path) as lf:
+        assert lf.indexed and len(lf._chunks) > 10
+    lt = _ns(t)
+    keep = np.flatnonzero((lt >= round(0.2 * 1e9)) & (lt <= round(0.45 * 1e9)))
+    log = read_log(path, start=0.2, end=0.45)
+    for tp in TOPICS:
+        same(log[tp], expected(t, data, tp, keep), tp)

@@ -811,6 +811,8 @@ class LogFile:
 def _message_index(raw: bytes, ci: ChunkIndex, cids: set[int] | None) -> dict | None:
     """``{channel: (log_time, offset)}`` from the MessageIndex records after a chunk (``raw``
     starts at the chunk); None when they are missing or do not parse."""
+    if not ci.message_index_offsets:
+        return None  # a file written without message indexes
     out = {}
     base = ci.chunk_start_offset
     for cid, at in ci.message_index_offsets.items():
