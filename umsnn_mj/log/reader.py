@@ -546,9 +546,12 @@ class LogFile:
         out: dict[int, int] = {}
         for records in self._scan(-(1 << 63), 1 << 63):
             w = _Walker(self.schemas, self.channels)
-            w.walk(records)
+            w.walk_safe(records)
             for cid, parts in w.parts.items():
                 out[cid] = out.get(cid, 0) + sum(p[3] for p in parts)
+            if w.failed:  # a damaged record ends the data, as for reading
+                self.complete = False
+                break
         self._end_of_scan()
         names: dict[str, int] = {}
         for cid, n in sorted(out.items()):
