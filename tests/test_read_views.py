@@ -123,6 +123,15 @@ def test_streamed_plot_draws_exactly_the_whole_logs_arrays(tmp_path, plant):
         assert x.read_bytes() == y.read_bytes(), x.name
 
 
+@pytest.mark.slow
+def test_streamed_overlay_of_two_logs_is_plot_logs_overlay(tmp_path):
+    a = write_synthetic(tmp_path / "a.mcap", duration=1.0, dt=0.002)
+    b = write_synthetic(tmp_path / "b.mcap", duration=1.0, dt=0.002, spike=(100, 40.0))
+    got = plot_files([a, b], tmp_path / "s", formats=("png",), labels=["one", "two"])
+    want = plot_logs([read_log(a), read_log(b)], tmp_path / "w", formats=("png",), labels=["one", "two"])
+    assert [x.read_bytes() for x in got] == [x.read_bytes() for x in want]
+
+
 def test_plot_of_a_long_log_keeps_a_one_sample_torque_spike(tmp_path):
     path = write_synthetic(tmp_path / "log.mcap", duration=15.0, dt=0.001, spike=(12_345, 500.0))
     _, curves = _curves_of_file(path, None, columns=300, max_points=2000)  # force decimation
