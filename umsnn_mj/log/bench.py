@@ -222,8 +222,8 @@ def bench_read(log_path=None, *, verbose: bool = True) -> dict:
     Each in a fresh Python process, so its peak RSS is its own. Without ``log_path``
     the 1 h default arm run is made first (``umsnn-mj run manipulator --duration
     3600``: minutes, about 1.5 GB) in a temporary folder, removed afterwards. The
-    render window is the log's last minute but one (``--start 3000 --end 3060`` on
-    the hour); the fast render is the whole log at ``--speed 60``.
+    render window is ``--start 3000 --end 3060`` (a shorter log: its first minute);
+    the fast render is the whole log at ``--speed 60``.
     """
     import shutil
 
@@ -246,8 +246,7 @@ def bench_read(log_path=None, *, verbose: bool = True) -> dict:
 
             raise LogError(f"{log_path}: no samples to read back")
         t1 = span[1]
-        start = max(span[0], t1 - 600.0) if t1 >= 3060 else span[0]
-        window = (3000.0, 3060.0) if t1 >= 3060 else (start, min(t1, start + 60.0))
+        window = (3000.0, 3060.0) if t1 >= 3060 else (span[0], min(t1, span[0] + 60.0))
         out = {"log": log_path, "bytes": os.path.getsize(log_path), "duration": t1 - span[0],
                "window": window}
         out["info"] = _child("info", {"log": log_path})
