@@ -104,7 +104,7 @@ def test_envelope_drops_non_finite_samples_once_decimating():
 def test_streamed_plot_draws_exactly_the_whole_logs_arrays(tmp_path, plant):
     """Undecimated (fewer samples than MAX_POINTS): each curve is the arrays the series
     take from the whole log, and the files are the same bytes as plot_logs'."""
-    path = write_synthetic(tmp_path / "log.mcap", plant=plant, duration=1.5, dt=0.001)
+    path = write_synthetic(tmp_path / "log.mcap", plant=plant, duration=0.8, dt=0.001)
     whole = read_log(path)
     specs = figure_specs(plant)
     _, streamed = _curves_of_file(path, None)
