@@ -100,7 +100,7 @@ def test_envelope_drops_non_finite_samples_once_decimating():
 # ---------------------------------------------------------------------------- plot
 
 
-@pytest.mark.parametrize("plant", ["manipulator", pytest.param("vibro-cart", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("plant", [pytest.param("manipulator", marks=pytest.mark.slow), "vibro-cart"])
 def test_streamed_plot_draws_exactly_the_whole_logs_arrays(tmp_path, plant):
     """Undecimated (fewer samples than MAX_POINTS): each curve is the arrays the series
     take from the whole log, and the files are the same bytes as plot_logs'."""
