@@ -52,6 +52,11 @@ def _law_arg(p: argparse.ArgumentParser) -> None:
                         "its parameters: --set law.<name>=value (umsnn-mj config PLANT --law LAW)")
 
 
+def _window_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--start", type=float, default=None, help="s, from this simulated time (inclusive)")
+    p.add_argument("--end", type=float, default=None, help="s, up to this simulated time (inclusive)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="umsnn-mj", description=DESCRIPTION, epilog=EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -107,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep line (all cores vs one)")
     p.add_argument("--sweep-rollouts", type=int, default=8, help="rollouts per sweep measurement")
     p.add_argument("--sweep-duration", type=float, default=60.0, help="seconds per sweep rollout")
+    p.add_argument("--read", nargs="?", const="", default=None, metavar="LOG",
+                   help="only time reading LOG back (info, plot, a 60 s render window, render "
+                        "--speed 60); without LOG, on a fresh 1 h arm run (minutes, 1.5 GB, temporary)")
     p = sub.add_parser("sweep", help="run a study (grid, random, Monte-Carlo, variants) from a TOML spec")
     p.add_argument("spec", help="TOML spec (see docs/sweeps.md)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -152,6 +160,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--allow-partial", action="store_true",
                    help="accept a truncated log (a killed run) and use the whole steps it holds")
+    _window_args(p)
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulated seconds per video second (default 1: real time; 60: an hour "
+                        "in a minute)")
+
+    p = sub.add_parser("info", help="what a log holds: duration, rate, topics, how the run ended, "
+                                    "headline metrics, config changed from the preset")
+    p.add_argument("log", help="path to log.mcap (or a .partial)")
 
     p = sub.add_parser("plot", help="the paper's figures from one or several logs of one plant")
     p.add_argument("logs", nargs="+", help="log.mcap paths (overlaid)")
@@ -163,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="png, pdf or svg (repeat; default png and pdf)")
     p.add_argument("--allow-partial", action="store_true",
                    help="accept truncated logs (killed runs) and use the whole steps they hold")
+    _window_args(p)
 
     p = sub.add_parser("config", help="print the resolved config: every --set key with its value, "
                                       "default, allowed values and unit")
@@ -320,6 +337,11 @@ def _dispatch(args) -> int:
                        duration=args.duration, seed=args.seed, out=args.out,
                        progress=not args.no_progress, video=args.video, log_rate=args.log_rate,
                        live=live)
+    if args.command == "bench" and args.read is not None:
+        from umsnn_mj.log.bench import bench_read
+
+        bench_read(args.read or None)
+        return 0
     if args.command == "bench":
         from umsnn_mj.bench import bench_cli
         from umsnn_mj.errors import ConfigError
@@ -367,31 +389,37 @@ def _dispatch(args) -> int:
         from pathlib import Path
 
         from umsnn_mj.errors import check_output_file
-        from umsnn_mj.viz.video import format_render_stats, render_log
+        from umsnn_mj.viz.video import format_render_stats, render_file
 
         out = args.output or str(Path(args.log).with_name("video.mp4"))
         check_output_file(out, force=args.force, what="video")
-        log = _read_whole_log(args.log, args.allow_partial)
-        _check_frames(log, args.fps)
-        stats = render_log(log, out, fps=args.fps, width=args.width, height=args.height,
-                           camera=args.camera, fast=args.quality == "fast",
-                           progress=not args.no_progress)
+        _check_log(args.log, args.allow_partial, fps=args.fps, start=args.start, end=args.end,
+                   speed=args.speed)
+        stats = render_file(args.log, out, fps=args.fps, width=args.width, height=args.height,
+                            camera=args.camera, fast=args.quality == "fast",
+                            progress=not args.no_progress, start=args.start, end=args.end,
+                            speed=args.speed)
         print(format_render_stats(stats))
         return 0
     if args.command == "plot":
         from pathlib import Path
 
         from umsnn_mj.errors import check_output_dir
-        from umsnn_mj.viz.figures import plot_logs
+        from umsnn_mj.viz.figures import plot_files
 
         out = args.out or str(Path(args.logs[0]).with_name("figures"))
         check_output_dir(out, what="figure folder")
-        logs = [_read_whole_log(p, args.allow_partial) for p in args.logs]
-        _check_figures(logs, Path(out), args.formats or ("png", "pdf"), args.force)
-        written = plot_logs(logs, out, formats=tuple(args.formats or ("png", "pdf")),
-                            labels=args.label)
+        plants = [_check_log(p, args.allow_partial) for p in args.logs]
+        _check_figures(plants, Path(out), args.formats or ("png", "pdf"), args.force)
+        written = plot_files(args.logs, out, formats=tuple(args.formats or ("png", "pdf")),
+                             labels=args.label, start=args.start, end=args.end)
         for w in written:
             print(w)
+        return 0
+    if args.command == "info":
+        from umsnn_mj.log.info import format_info, log_info
+
+        print(format_info(log_info(args.log)))
         return 0
     if args.command == "config":
         from umsnn_mj.sim.describe import config_cli
@@ -455,18 +483,23 @@ def _check_seed(seed) -> None:
         raise ConfigError(f"--seed {seed}: an integer in [0, 2**32)")
 
 
-def _read_whole_log(path, allow_partial: bool):
-    """read_log, refusing a truncated log (a killed run) unless the user accepts it."""
+def _check_log(path, allow_partial: bool, *, fps=None, start=None, end=None, speed=1.0) -> str:
+    """Refuse (one line) a truncated log (a killed run) unless the user accepts it, a log whose
+    attached MJCF is another plant's, and (with ``fps``) a render of more than MAX_FRAMES frames.
+    Reads the file's summary and attachments only; returns the log's plant."""
     from umsnn_mj.errors import LogError
-    from umsnn_mj.log import read_log
+    from umsnn_mj.log import open_log
 
-    log = read_log(path)
-    if not log.complete and not allow_partial:
-        n = len(log.topics.get("/state", {}).get("t", ()))
-        raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {n} whole "
-                       f"steps: pass --allow-partial to use them")
-    check_log_plant(log)
-    return log
+    with open_log(path) as lf:
+        if not (lf.indexed or allow_partial):
+            span = lf.time_range()  # from the chunks' headers: no decoding
+            held = f"samples from t = {span[0]:.3f} to {span[1]:.3f} s" if span else "no whole chunk"
+            raise LogError(f"log {path} is truncated (no footer: a killed run?); it holds {held}: "
+                           f"pass --allow-partial to use them")
+        check_log_plant(lf)
+        if fps is not None:
+            _check_frames(lf.time_range(), fps, start=start, end=end, speed=speed)
+        return lf.plant
 
 
 def check_log_plant(log) -> None:
@@ -505,28 +538,31 @@ def check_log_plant(log) -> None:
 MAX_FRAMES = 1_000_000  # a video of more frames (9 h at 30 fps) is refused before rendering
 
 
-def _check_frames(log, fps: float) -> None:
+def _check_frames(time_range, fps: float, *, start=None, end=None, speed=1.0) -> None:
     from umsnn_mj.errors import ConfigError
 
     if not (fps > 0):
         raise ConfigError(f"--fps {fps:g}: a positive number of frames per second")
-    t = log.topics.get("/state", {}).get("t", ())
-    span = float(t[-1] - t[0]) if len(t) else 0.0
+    if not (speed > 0):
+        raise ConfigError(f"--speed {speed:g}: simulated seconds per video second, > 0")
+    t0, t1 = time_range if time_range else (0.0, 0.0)
+    t0, t1 = max(t0, start) if start is not None else t0, min(t1, end) if end is not None else t1
+    span = max(0.0, t1 - t0) / speed
     n = int(span * fps) + 1
     if n > MAX_FRAMES:
         raise ConfigError(f"--fps {fps:g} over the log's {span:g} s is {n} frames, more than the "
                           f"limit of {MAX_FRAMES}: use a lower --fps")
 
 
-def _check_figures(logs, out, formats, force: bool) -> None:
-    """Refuse figure files that exist in ``out`` (the names plot_logs writes) unless ``force``."""
+def _check_figures(plants, out, formats, force: bool) -> None:
+    """Refuse figure files that exist in ``out`` (the names plot_files writes) unless ``force``."""
     from umsnn_mj.errors import ConfigError
     from umsnn_mj.viz.figures import figure_specs
 
-    if force or not out.is_dir() or not logs:
+    if force or not out.is_dir() or not plants:
         return
     try:
-        specs = figure_specs(logs[0].plant)
+        specs = figure_specs(plants[0])
     except UmsnnError:  # an unknown plant: plot_logs says so in its own words
         return
     for spec in specs:

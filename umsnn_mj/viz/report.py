@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from umsnn_mj.errors import LogError
-from umsnn_mj.log import read_log
+from umsnn_mj.log import open_log, read_log
 from umsnn_mj.plants import get_plant
 
 ABOUT = 0.15  # the paper's "about": within +-15 %
@@ -296,10 +296,10 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
     logs, metrics, paths = {}, {}, {}
     for r in runs:
         path = paths[r.name] = _ensure(r, root, progress)
-        log = read_log(path)
-        metrics[r.name] = log_metrics(log)
+        with open_log(path) as lf:  # the status record alone: no samples read
+            metrics[r.name] = log_metrics(lf)
         if r.horizon == "paper":
-            logs[r.name] = log
+            logs[r.name] = read_log(path)
     figs = {}
     for plant, presets in PRESETS.items():
         # the working presets together; the literal one alone (its blow-up would squash the scale)
@@ -309,7 +309,8 @@ def build_report(root: str | Path = "runs/report", *, quick: bool = False, progr
         figs[plant] += plot_logs([logs[f"{plant}-paper-literal"]], root / "figures" / f"{plant}-literal",
                                  formats=formats, labels=["paper-literal"])
     extras = _extras(root, quick)
-    extras["hour_figure"] = _hour_figure(read_log(paths["manipulator-default-long"]),
+    extras["hour_figure"] = _hour_figure(read_log(paths["manipulator-default-long"],
+                                                  ["/state", "/reference", "/control"]),
                                          root / "figures" / "manipulator_hour.png")
     extras["figures"].append(extras["hour_figure"])
     text = _markdown(runs, metrics, figs, extras, root, quick)
