@@ -98,8 +98,14 @@ def _tracking_error(col: int):
 
 def figure_specs(plant: str) -> tuple[FigureSpec, ...]:
     """The figures drawn for ``plant``, with the paper's numbers and captions."""
-    if plant == "manipulator":
-        return (
+    if plant not in _FIGURES:
+        raise LogError(f"cannot plot plant {plant!r}: allowed {', '.join(_FIGURES)}")
+    return _FIGURES[plant]()
+
+
+def _arm_figures() -> tuple[FigureSpec, ...]:
+    """The paper's Fig. 3-7 (Sec. 4.1)."""
+    return (
             FigureSpec(3, "fig03_tracking", "Trajectory tracking performance", (
                 _Panel("$q_1$ (rad)", (_Series("$q_{1d}$ reference", _field("/reference", "q_d", 0), True),
                                        _Series("$q_1$", _field("/state", "q", 0)))),
@@ -122,8 +128,12 @@ def figure_specs(plant: str) -> tuple[FigureSpec, ...]:
                 _Panel(r"$\chi - \hat\chi$ (N m)", (_Series(r"$\chi - \hat\chi$", _nn_error),)),
             )),
         )
-    if plant == "vibro-cart":
-        return (
+
+
+
+def _cart_figures() -> tuple[FigureSpec, ...]:
+    """The paper's Fig. 9-12 (Sec. 4.2)."""
+    return (
             FigureSpec(9, "fig09_tracking", "Trajectory tracking performance", (
                 _Panel(r"$\theta$ (rad)", (
                     _Series(r"$\theta_d$ reference", _field("/reference", "q_d", 0), True),
@@ -141,7 +151,9 @@ def figure_specs(plant: str) -> tuple[FigureSpec, ...]:
                 _Panel(r"$\tau$ (N m)", (_Series(r"$\tau$", _field("/control", "tau")),)),
             )),
         )
-    raise LogError(f"cannot plot plant {plant!r}: allowed manipulator, vibro-cart")
+
+
+_FIGURES = {"manipulator": _arm_figures, "vibro-cart": _cart_figures}  # the paper's, per plant
 
 
 def _labels(logs: Sequence[RunLog], labels: Sequence[str] | None) -> list[str]:

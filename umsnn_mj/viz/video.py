@@ -41,6 +41,7 @@ import numpy as np
 
 from umsnn_mj.errors import ConfigError, LogError
 from umsnn_mj.log.schema import RunLog
+from umsnn_mj.plants import get_plant
 from umsnn_mj.viz.gl import import_mujoco, make_renderer
 
 DEFAULT_CAMERAS = {"manipulator": "top", "vibro-cart": "follow"}
@@ -240,7 +241,7 @@ class LogScene:
                     g.size[0] *= GHOST_SCALE
                 else:  # box, sphere, cylinder, ...: every half size
                     g.size[:] = np.asarray(g.size) * GHOST_SCALE
-        if self.start_pos is not None and self.plant.name == "vibro-cart":
+        if self.start_pos is not None and self.plant.cyclic:  # a plant that travels: where it began
             self._add_start_marker(scene)
         return self.renderer.render(out=out)
 
@@ -540,12 +541,13 @@ def _overlay_lines(plant_name: str, preset: str, t: float, f: dict, q0: np.ndarr
         err = f["q_raw"] - f["qd_raw"]
     if err is not None:
         e = err
-        if plant_name == "vibro-cart":
+        travels = get_plant(plant_name).units[1] == "m"  # the passive coordinate is a length: cm
+        if travels:
             lines.append(f"err {labels[0]} {_fmt(e[0])} rad  {labels[1]} {_fmt(100 * e[1], 2)} cm")
         else:
             lines.append(f"err {labels[0]} {_fmt(e[0])} rad  {labels[1]} {_fmt(e[1])} rad")
-    if plant_name == "vibro-cart":
-        lines.append(f"x - x0 = {_fmt(100 * (f['q'][1] - q0[1]), 2)} cm")
+    if get_plant(plant_name).units[1] == "m":
+        lines.append(f"{labels[1]} - {labels[1]}0 = {_fmt(100 * (f['q'][1] - q0[1]), 2)} cm")
     if f.get("tau") is not None:
         lines.append(f"tau = {_fmt(float(f['tau']), 2)} N m")
     if f.get("q_d") is not None:
@@ -772,16 +774,18 @@ def synthetic_log(plant: str = "manipulator", *, duration: float = 2.0, dt: floa
     for the cart) that decays. ``ghost_equals_plant`` sets q_d = q (no error).
     """
     t = np.arange(int(round(duration / dt)) + 1) * dt
-    if plant == "manipulator":
-        q_d = np.stack([0.5 * np.pi * (1 + np.sin(0.1 * t)), 0.4 * np.sin(1.5 * t)], axis=1)
-        off = np.array([1.48, -0.6] if offset is None else offset, float)
-        n_alpha = 5
-    elif plant == "vibro-cart":
-        q_d = np.stack([np.pi / 3 * np.cos(2 * np.pi * t / 1.1), 0.07 * t / 6.6], axis=1)
-        off = np.array([0.6, -0.03] if offset is None else offset, float)
-        n_alpha = 4
-    else:
-        raise ConfigError(f"unknown plant {plant!r}: allowed manipulator, vibro-cart")
+    motions = {  # plant -> (q_d(t), the default initial error)
+        "manipulator": (lambda: np.stack([0.5 * np.pi * (1 + np.sin(0.1 * t)), 0.4 * np.sin(1.5 * t)], axis=1),
+                        [1.48, -0.6]),
+        "vibro-cart": (lambda: np.stack([np.pi / 3 * np.cos(2 * np.pi * t / 1.1), 0.07 * t / 6.6], axis=1),
+                       [0.6, -0.03]),
+    }
+    if plant not in motions:
+        raise ConfigError(f"unknown plant {plant!r}: allowed {', '.join(motions)}")
+    make, default_off = motions[plant]
+    q_d = make()
+    off = np.array(default_off if offset is None else offset, float)
+    n_alpha = get_plant(plant).n_alpha
     q = q_d + off[None, :] * np.exp(-t / decay)[:, None]
     if ghost_equals_plant:
         q_d = q.copy()
