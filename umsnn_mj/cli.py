@@ -119,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shorter rollouts for a smoke test (the task's criteria judge them as they are)")
     p.add_argument("--no-progress", action="store_true")
 
+    p = sub.add_parser("study", help="a measurement study: cart-numerics (the cart's integrator, "
+                                     "contacts and solver: cost against accuracy)")
+    p.add_argument("name", choices=("cart-numerics",))
+    p.add_argument("--quick", action="store_true", help="two settings, short runs (a smoke test)")
+    p.add_argument("--out", default=None, help="folder (default runs/<name>, -quick with --quick)")
+
     p = sub.add_parser("summarize", help="plots and summary.md of a sweep's results folder")
     p.add_argument("out", help="the sweep's results folder")
 
@@ -239,6 +245,10 @@ def _dispatch(args) -> int:
         return robustness_cli(plant=args.plant, laws=laws, quick=args.quick, backend=args.backend,
                               address=args.address, workers=args.workers, out=args.out,
                               progress=not args.no_progress, duration=args.duration, seeds=args.seeds)
+    if args.command == "study":
+        from umsnn_mj.studies.cart_numerics import study_cli
+
+        return study_cli(quick=args.quick, out=args.out)
     if args.command == "summarize":
         from umsnn_mj.studies.sweep import summarize_cli
 

@@ -166,19 +166,22 @@ KP, KD = 1e4, 2e2  # 1/s^2, 1/s: computed-torque gains (critically damped, 100 r
 
 
 def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, cone=None,
-                             noslip_iterations=None, timestep=None, settle: float = 0.3) -> dict:
+                             noslip_iterations=None, timestep=None, settle: float = 0.3,
+                             model_options: dict | None = None) -> dict:
     """MuJoCo cart whose pendulum follows ``motion`` (``motion.sample(t)`` on the step grid) by a
     stiff computed-torque law.
 
     tau = m l^2 (thdd_r + Kp e + Kd e_dot) - m l cos(th) xdd - m g l sin(th) + k th + c thd,
     the pendulum row of eq (52) with the cart acceleration of the previous step.
     The cart first settles on the floor for ``settle`` s with the pendulum held
-    at theta_r(0); x is then measured from where it is.
+    at theta_r(0); x is then measured from where it is. ``model_options``: more keyword
+    arguments of ``load_model`` (integrator, contact, solver iterations, ...).
     """
     import mujoco
 
     pl = get_plant("vibro-cart")
-    model = pl.load_model(p, timestep=timestep, cone=cone, noslip_iterations=noslip_iterations)
+    model = pl.load_model(p, timestep=timestep, cone=cone, noslip_iterations=noslip_iterations,
+                          **(model_options or {}))
     data = mujoco.MjData(model)
     (qth, qx), (vth, vx) = pl.addresses(model)
     dt = model.opt.timestep

@@ -177,10 +177,66 @@ def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
     return np.array([D[1] @ rho_dot + C[1] @ rho + friction(qd, p)[1]])
 
 
+# The cart's collision geometry on the floor (``load_model(contact=...)``): (type, half size,
+# [(pos)...]) in the cart body's frame, whose origin is 0.04 m above the floor. The cart has no
+# rotational joint, so where the contacts sit does not change the motion; how many there are
+# changes the solver's work (4 box-plane contacts; 2 for the spheres and the capsule; 1 sphere).
+CONTACT_RADIUS = 0.01  # m, the spheres' and the capsule's radius
+CONTACTS = {
+    "box": None,  # the visible box itself collides (its four bottom corners)
+    "spheres": ("sphere", [(-0.07, 0.0, -0.03), (0.07, 0.0, -0.03)]),  # one under each end
+    "capsule": ("capsule", [(-0.07, 0.0, -0.03, 0.07, 0.0, -0.03)]),  # fromto, along x
+    "sphere": ("sphere", [(0.0, 0.0, -0.03)]),  # one, under the centre
+}
+CONTACT_GEOM = "cart_contact"  # name prefix of the added collision geoms (group 3: not drawn)
+
+
+def cart_contact_geoms(model) -> list[str]:
+    """Names of the cart body's geoms that collide with the floor in a compiled model."""
+    import mujoco
+
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cart")
+    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(model.ngeom)
+            if model.geom_bodyid[g] == body and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+
+def _set_contact(spec, contact: str, mu: float, path) -> None:
+    """Replace the cart's collision geometry by ``CONTACTS[contact]`` (friction mu)."""
+    from umsnn_mj.models import find
+
+    if contact not in CONTACTS:
+        raise ConfigError(f"contact {contact!r}: allowed {', '.join(CONTACTS)}")
+    cart = find(spec.body, "cart", "body", path)
+    box = find(spec.geom, "cart", "geom", path)
+    for g in list(cart.geoms):
+        if g.name.startswith(CONTACT_GEOM):
+            spec.delete(g)
+    shape = CONTACTS[contact]
+    box.contype = box.conaffinity = 1 if shape is None else 0
+    if shape is None:
+        return
+    import mujoco
+
+    gtype = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE}
+    for i, where in enumerate(shape[1]):
+        g = cart.add_geom(name=f"{CONTACT_GEOM}{i}", type=gtype[shape[0]], mass=0.0, group=3,
+                          size=[CONTACT_RADIUS, 0.0, 0.0], friction=[mu, 0.005, 0.0001])
+        if len(where) == 6:
+            g.fromto = list(where)
+        else:
+            g.pos = list(where)
+
+
 def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float | None = None,
                integrator: str | None = None, noslip_iterations: int | None = None,
-               cone: str | None = None, return_xml: bool = False, motor_limit: bool = True):
-    """Compile the MJCF of ``p.friction_model`` with ``p`` applied through MjSpec."""
+               cone: str | None = None, contact: str | None = None,
+               iterations: int | None = None, tolerance: float | None = None,
+               return_xml: bool = False, motor_limit: bool = True):
+    """Compile the MJCF of ``p.friction_model`` with ``p`` applied through MjSpec.
+
+    The numerics options default to the MJCF's; ``contact`` (a key of :data:`CONTACTS`)
+    replaces the cart's collision geometry, ``iterations`` / ``tolerance`` are the constraint
+    solver's (contact model only for ``contact``)."""
     import mujoco
 
     from umsnn_mj.models import compile_spec, find, integrator_enum, load_spec, model_path
@@ -200,10 +256,18 @@ def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float |
     slide.damping = [p.fv_cart, 0.0, 0.0]
     if p.friction_model == "coulomb":
         slide.frictionloss = p.coulomb_force
+        if contact is not None:
+            raise ConfigError("contact: the coulomb variant has no floor contact "
+                              "(it needs friction_model=contact)")
     else:
         for name in ("cart", "floor"):
             geom = find(spec.geom, name, "geom", path)
             geom.friction = [p.mu, geom.friction[1], geom.friction[2]]
+        for geom in cart.geoms:  # the MJCF's own collision geoms under the cart
+            if geom.name.startswith(CONTACT_GEOM):
+                geom.friction = [p.mu, geom.friction[1], geom.friction[2]]
+        if contact is not None:
+            _set_contact(spec, contact, p.mu, path)
     for name in ("rod",):
         geom = find(spec.geom, name, "geom", path)
         geom.fromto = [0.0, 0.0, 0.0, 0.0, 0.0, p.l]
@@ -224,5 +288,13 @@ def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float |
         if cone not in cones:
             raise ConfigError(f"cone {cone!r}: allowed {', '.join(cones)}")
         spec.option.cone = cones[cone]
+    if iterations is not None:
+        if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
+            raise ConfigError(f"iterations = {iterations!r}: an integer >= 1")
+        spec.option.iterations = int(iterations)
+    if tolerance is not None:
+        if not (np.isfinite(tolerance) and tolerance >= 0):
+            raise ConfigError(f"tolerance = {tolerance!r}: a finite number >= 0")
+        spec.option.tolerance = float(tolerance)
     model = compile_spec(spec, path)
     return (model, spec.to_xml()) if return_xml else model
