@@ -88,26 +88,26 @@ QUICK_GRID = (TODAY, _e())
 # "range": |x - x_today| / (today's torque range); "abs": |x| itself.
 TOLERANCES = (
     ("travel_cm", "rel", 0.01,
-     "the cart's travel per cycle within 1 % of the reference setting's 7.11 cm (the figure "
-     "the paper gives is 'about 7 cm'; x_d is 6.99 cm, 1.7 % below)"),
+     ("the cart's travel per cycle within 1 % of the reference setting's 7.11 cm (the figure "
+     "the paper gives is 'about 7 cm'; x_d is 6.99 cm, 1.7 % below)")),
     ("theta_err_max", "rel", 0.25,
-     "max |theta error| after 1 s is ~6e-5 rad, 1/800 of the task's 0.05 rad; the integrators "
+     ("max |theta error| after 1 s is ~6e-5 rad, 1/800 of the task's 0.05 rad; the integrators "
      "differ by their own truncation (measured: Euler 12 % below RK4), 25 % keeps the figure's "
-     "first digit"),
+     "first digit")),
     ("tau_min", "range", 0.01,
-     "the torque follows the reference; 1 % of the range (1e-2 N m) is the printed figure's "
-     "last digit"),
+     ("the torque follows the reference; 1 % of the range (1e-2 N m) is the printed figure's "
+     "last digit")),
     ("tau_max", "range", 0.01, "as tau_min"),
     ("creep_drift_m", "abs", 1e-8,
-     "the cross-check's creep bound: an exact Coulomb contact below its limit does not move; "
-     "1e-8 m is 1e-6 of the supra-threshold travel"),
+     ("the cross-check's creep bound: an exact Coulomb contact below its limit does not move; "
+     "1e-8 m is 1e-6 of the supra-threshold travel")),
     ("creep_excursion_m", "abs", 1e-5,
      "the cross-check's bound on the soft friction's elastic give (solref 0.02 s)"),
     ("supra_travel_err", "abs", None,
      "the cross-check's: |x(T) - stick-slip| <= 1 % of the analytic travel + 1e-5 m"),
     ("cycle_travel_rel", "abs", 0.03,
-     "the cross-check's: one default cycle within 3 % of the stick-slip cart (the soft "
-     "friction's turn-round, +1.7 % measured)"),
+     ("the cross-check's: one default cycle within 3 % of the stick-slip cart (the soft "
+     "friction's turn-round, +1.7 % measured)")),
 )
 
 
@@ -178,7 +178,7 @@ def prescribed(setting: Setting, ref: _Analytic, *, cycle: bool = True) -> dict:
 
     opts = setting.model_options()
     cone, noslip = opts.pop("cone"), opts.pop("noslip_iterations")
-    kw = dict(cone=cone, noslip_iterations=noslip, timestep=STEP, model_options=opts)
+    kw = {"cone": cone, "noslip_iterations": noslip, "timestep": STEP, "model_options": opts}
     sub = ref.motions["sub-threshold"]
     r = fr.simulate_prescribed_cart(sub, ref.p, ref.creep_duration, **kw)
     out = {"creep_drift_m": abs(fr._drift(r["t"], r["x"], 2 * np.pi / sub.w, sub.ramp)),
