@@ -105,7 +105,7 @@ def bench_plant(plant: str, *, steps: int = 300_000, repeats: int = 3, fast: boo
                 simulate_logged(c, path, model=model, xml=xml)
                 t[key] = min(t[key], time.perf_counter() - t0)
     us = 1e6 / n_phys
-    out = {"plant": plant, "steps": n_phys, "fast": fast, **{f"{k}_us": v * us for k, v in t.items()
+    out = {"plant": plant, "steps": n_phys, "fast": fast, "timestep": cfg.sim.timestep, **{f"{k}_us": v * us for k, v in t.items()
                                                                if np.isfinite(v)}}
     for k in ("replay", "loop", "full", "default"):
         if np.isfinite(t[k]):
@@ -167,6 +167,11 @@ def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = Tr
         print(f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
               f"{replay:>11}{cell('loop'):>24}{cell('full'):>24}{cell('default'):>24}")
     print("targets (issue 8): arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
+    print("wall time per simulated second (default preset; < 1 s: faster than real time):")
+    for r in rows:
+        per = 1e-6 / r["timestep"]  # us per step -> s per simulated s
+        print(f"  {r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}loop {r['loop_us'] * per:.2f} s, "
+              f"loop+log 1 kHz {r['default_us'] * per:.2f} s (step {r['timestep']:g} s)")
     if processes:
         long = long or {}
         print("\nwhole runs (child processes, default preset and log rate):")

@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 
 from umsnn_mj.control.adaptive import ControllerConfig
+from umsnn_mj.control.baselines import BaselineConfig
 from umsnn_mj.errors import ConfigError
 from umsnn_mj.plants.manipulator import ManipulatorParams
 from umsnn_mj.plants.vibro_cart import VibroCartParams
@@ -123,15 +124,52 @@ def cart_default() -> RunConfig:
         controller=ControllerConfig(**CART_GAINS, theorem=2, sign="tanh", sign_eps=0.05,
                                     g_model=9.81, projection="proof"),
         reference=CartReferenceConfig(),
-        sim=SimConfig(duration=6.6, timestep=2e-5, settle_time=1.0, band=0.02),
+        sim=SimConfig(duration=6.6, timestep=2e-5, integrator="euler", settle_time=1.0, band=0.02),
         q0=(np.pi / 3, 0.0), qd0=(0.0, 0.0),
     )
+
+
+# The cart's baselines, by one rule (examples/cart_baselines.toml measures it): a critically
+# damped pendulum loop of natural frequency wn, the same for both laws. Computed torque
+# (1/s^2, 1/s): kp = wn^2, kd = 2 wn; PD (N m/rad, N m s/rad): kp = I wn^2, kd = 2 I wn with
+# I = m l^2, the pendulum's inertia about the hinge while the cart sticks. wn is the smallest
+# of 10, 20, 40, 80, 160 rad/s at which both keep the unperturbed RMS theta error after 1 s
+# within a tenth of the task's 0.05 rad (measured: 2.1e-3 rad computed torque, 3.1e-3 PD).
+CART_BASELINE_WN = 80.0  # rad/s
+
+
+def cart_baseline_gains(law: str, p: VibroCartParams, wn: float = CART_BASELINE_WN) -> BaselineConfig:
+    """The rule's (kp, kd) of ``law`` ("pd" or "computed-torque") for the cart ``p``."""
+    scale = p.m * p.l**2 if law == "pd" else 1.0
+    return BaselineConfig(kp=scale * wn**2, kd=scale * 2.0 * wn)
+
+
+def _cart_baseline(law: str) -> RunConfig:
+    c = cart_default()
+    return dataclasses.replace(c, preset=law, law=law, baseline=cart_baseline_gains(law, c.params))
+
+
+def cart_pd() -> RunConfig:
+    """The default cart scenario under the PD baseline, gains by the rule above (wn = 80 rad/s:
+    kp = 79.5 N m/rad, kd = 1.99 N m s/rad). The arm's gains (kp = 100, kd = 20, the default
+    BaselineConfig) also meet the unperturbed task (RMS theta 2.2e-3 rad) but are no rule:
+    an overdamped loop with poles at 5 and 1600 rad/s."""
+    return _cart_baseline("pd")
+
+
+def cart_computed_torque() -> RunConfig:
+    """The default cart scenario under computed torque, gains by the rule above (wn = 80 rad/s:
+    kp = 6400 1/s^2, kd = 160 1/s). With the arm's gains (wn = 10 rad/s) it misses the task
+    (RMS theta 0.136 rad): the matched disturbance a1 = 0.2 N m, which it does not model, moves
+    the pendulum by about a1 / (m l^2 wn^2) = 0.16 rad (without it: 1.8e-3 rad)."""
+    return _cart_baseline("computed-torque")
 
 
 PRESETS = {
     "manipulator": {"default": manipulator_default, "paper-literal": manipulator_paper_literal,
                     "theorem1": manipulator_theorem1},
-    "vibro-cart": {"default": cart_default, "paper-literal": cart_paper_literal},
+    "vibro-cart": {"default": cart_default, "paper-literal": cart_paper_literal, "pd": cart_pd,
+                   "computed-torque": cart_computed_torque},
 }
 
 

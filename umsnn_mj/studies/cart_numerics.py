@@ -66,6 +66,26 @@ class Setting:
 TODAY = Setting()  # RK4, box corners, elliptic, noslip 20, solver 100 / 1e-8 (MuJoCo's)
 
 
+def mjcf_setting(path=None) -> Setting:
+    """The numerics the shipped contact MJCF (or ``path``) compiles to, as a :class:`Setting`."""
+    from umsnn_mj.models import INTEGRATORS, integrator_enum
+    from umsnn_mj.plants import vibro_cart
+
+    model = vibro_cart.load_model(None, path=path)
+    integ = next(n for n in INTEGRATORS if integrator_enum(n) == model.opt.integrator)
+    names = vibro_cart.cart_contact_geoms(model)
+    contact = "box" if names == ["cart"] else None
+    for key, shape in vibro_cart.CONTACTS.items():
+        if shape is not None and len(names) == len(shape[1]) and all(
+                model.geom_type[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)]
+                == getattr(mujoco.mjtGeom, f"mjGEOM_{shape[0].upper()}") for n in names):
+            contact = key
+    cone = "elliptic" if model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else "pyramidal"
+    return Setting(integrator=integ, contact=contact, cone=cone,
+                   noslip=int(model.opt.noslip_iterations), iterations=int(model.opt.iterations),
+                   tolerance=float(model.opt.tolerance))
+
+
 def _e(**kw) -> Setting:
     return dataclasses.replace(TODAY, integrator="euler", **kw)
 

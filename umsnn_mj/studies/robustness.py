@@ -54,7 +54,7 @@ LAWS: dict[str, dict[str, tuple[str, list[str]]]] = {
     "manipulator": {"paper": ("default", []), "theorem1": ("theorem1", []),
                     "pd": ("default", ["law=pd"]), "computed-torque": ("default", ["law=computed-torque"])},
     "vibro-cart": {"paper": ("default", []), "theorem1": ("default", ["controller.theorem=1"]),
-                   "pd": ("default", ["law=pd"]), "computed-torque": ("default", ["law=computed-torque"])},
+                   "pd": ("pd", []), "computed-torque": ("computed-torque", [])},  # gains: presets.py
 }
 
 TASKS = {
