@@ -8,9 +8,20 @@
 
   The cart rests on the floor through real contact: it has a slide-x and a
   slide-z joint, so the contact normal force acts and the floor's Coulomb
-  friction is mu * N. mu = 0.01 (paper) on both the cart and the floor geoms
-  (MuJoCo takes the larger of the two). The cone is elliptic, with noslip
-  iterations (creep figures below).
+  friction is mu * N. mu = 0.01 (paper) on the floor and on the cart's collision
+  geom (MuJoCo takes the larger of the two).
+
+  Numerics (docs/cart_numerics.md, `umsnn-mj study cart-numerics`): Euler, elliptic
+  cone, no noslip iterations, and a capsule skid under the cart (two contacts) as its
+  collision geometry; the visible box does not collide. The cart has no rotational
+  joint, so where the contacts sit does not change its motion. Against the reference
+  numerics (RK4, the box's four corners, noslip 20: models/vibro_cart_reference.xml)
+  one default cycle travels 7.1082 cm against 7.1087 cm, the theta error, torque range,
+  creep and the cross-check's figures stay within the study's tolerances, and the
+  closed loop costs about a fifth (0.31 against 1.61 s of CPU per simulated second,
+  measured on a loaded 2-core machine, 2026-12-18).
+  Creep measured by `umsnn-mj crosscheck vibro-cart` (5 s, drive 0.89 of the friction
+  limit) is printed there; the elliptic cone is what keeps it small.
 
   M = 0.5 kg (cart), m = 0.138 kg point mass at l = 0.3 m on a massless rod.
   Pendulum stiffness k and damping c (not given in the paper) are the hinge's
@@ -26,8 +37,8 @@
 -->
 <mujoco model="umsnn_vibro_cart">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.0002" integrator="RK4" gravity="0 0 -9.81" cone="elliptic"
-          noslip_iterations="20"/>
+  <option timestep="0.0002" integrator="Euler" gravity="0 0 -9.81" cone="elliptic"
+          noslip_iterations="0"/>
 
   <visual>
     <global offwidth="1280" offheight="720"/>
@@ -53,7 +64,10 @@
       <joint name="cart_z" type="slide" axis="0 0 1"/>
       <inertial pos="0 0 0" mass="0.5" diaginertia="0.001 0.001 0.001"/>
       <geom name="cart" type="box" size=".08 .05 .04" material="cart" mass="0"
-            friction="0.01 0.005 0.0001"/>
+            friction="0.01 0.005 0.0001" contype="0" conaffinity="0"/>
+      <!-- the collision geometry: a capsule skid along the bottom face (group 3: not drawn) -->
+      <geom name="cart_contact0" type="capsule" fromto="-.07 0 -.03 .07 0 -.03" size=".01"
+            mass="0" group="3" friction="0.01 0.005 0.0001"/>
       <camera name="follow" mode="trackcom" pos="0 -1.6 0.3" xyaxes="1 0 0 0 0 1" fovy="45"/>
       <body name="pendulum" pos="0 0 0.04">
         <joint name="pendulum" type="hinge" axis="0 -1 0" stiffness="0" damping="0"/>

@@ -17,9 +17,10 @@ from umsnn_mj.studies import cart_numerics as cn
 @pytest.mark.parametrize("contact,ncon", [("box", 4), ("spheres", 2), ("capsule", 2), ("sphere", 1)])
 def test_contact_geometries_touch_the_floor_with_mu(contact, ncon):
     p = VibroCartParams(mu=0.02)
-    model = vibro_cart.load_model(p, contact=contact)
+    model = vibro_cart.load_model(p, contact=contact, timestep=2e-4, integrator="euler")
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    for _ in range(200):  # settled on the floor (at t = 0 a sphere's distance rounds to +1e-17)
+        mujoco.mj_step(model, data)
     assert data.ncon == ncon
     names = vibro_cart.cart_contact_geoms(model)
     assert (names == ["cart"]) == (contact == "box")
@@ -121,3 +122,15 @@ def test_default_numerics_stay_within_tolerance_of_the_reference():
     assert today["travel_cm"] == pytest.approx(7.11, abs=0.005)  # cm; measured 7.1087
     assert abs(new["travel_cm"] / today["travel_cm"] - 1) < 0.01  # measured 0.04 %
     assert np.isfinite(new["theta_err_max"]) and new["theta_err_max"] < 1e-4  # rad; measured 5.9e-5
+
+
+@pytest.mark.slow
+def test_bench_prints_wall_time_per_simulated_second(capsys):
+    from umsnn_mj.bench import bench_cli
+
+    assert bench_cli(steps=2000, processes=False) == 0
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if "loop+log 1 kHz" in ln and "(step " in ln]
+    assert [ln.split()[0] for ln in lines] == ["manipulator", "vibro-cart"]
+    cart = lines[1].split()
+    assert float(cart[cart.index("loop") + 1]) > 0 and "(step 2e-05 s)" in lines[1]

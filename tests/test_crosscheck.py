@@ -84,7 +84,7 @@ def test_cart_friction_pass():
     res = cc.check_cart_friction(duration=3.0, settings=settings)
     assert not _failed(res), cc.format_table([res])
     models = res["details"]["models"]
-    default = models["contact elliptic+noslip20 (default)"]
+    default = models["contact as shipped (default)"]
     # below the limit the cart must not creep; above it it must travel forward
     assert abs(default["sub-threshold"]["drift"]) < cc.TOL_DRIFT
     assert default["supra-threshold"]["x_end"] > 1e-3
@@ -95,7 +95,7 @@ def test_cart_friction_pass():
     # one cycle of the default theta_d: the cart and the stick-slip model (x_d's) agree to 3 %
     cyc = default["default cycle"]
     assert 0.0595 < cyc["analytic_x_end"] < 0.0805  # m; measured 6.99 cm
-    assert abs(cyc["rel_diff_vs_analytic"]) < cc.TOL_CYCLE_REL  # measured +1.69 %
+    assert abs(cyc["rel_diff_vs_analytic"]) < cc.TOL_CYCLE_REL  # measured +1.48 % (box, RK4: +1.69 %)
     assert cyc["slips"] == 2  # the breakaway and the reversal
 
 

@@ -134,7 +134,7 @@ def _check_cart(model, p: VibroCartParams, *, contact: bool):
     np.testing.assert_allclose(model.opt.gravity, [0.0, 0.0, -p.g], atol=TOL)
     if contact:
         # Coulomb friction through floor contact; MuJoCo takes the larger of the two geoms
-        for g in ("cart", "floor"):
+        for g in ("cart", "floor", *vibro_cart.cart_contact_geoms(model)):
             assert model.geom_friction[_geom(model, g)][0] == pytest.approx(p.mu, abs=TOL)
         assert model.dof_frictionloss[_dof(model, "cart_x")] == 0.0
         assert _joint(model, "cart_z") >= 0
@@ -151,8 +151,21 @@ def test_vibro_cart_mjcf_matches_defaults():
     model = _raw(vibro_cart.MJCF_FILES["contact"])
     _check_cart(model, VibroCartParams(), contact=True)
     assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    assert model.opt.noslip_iterations > 0
+    # no noslip: with the elliptic cone the cart numerics study measures the same travel and creep
+    assert model.opt.noslip_iterations == 0
+    assert vibro_cart.cart_contact_geoms(model) == ["cart_contact0"]  # the capsule skid
     assert model.ncam >= 1
+
+
+def test_vibro_cart_reference_mjcf_matches_defaults():
+    """The reference numerics (RK4, box corners, noslip 20) as an MJCF: the same plant."""
+    from umsnn_mj.studies.cart_numerics import REFERENCE_MJCF
+
+    model = _raw(REFERENCE_MJCF)
+    _check_cart(model, VibroCartParams(), contact=True)
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert model.opt.noslip_iterations == 20
+    assert vibro_cart.cart_contact_geoms(model) == ["cart"]
 
 
 def test_vibro_cart_coulomb_mjcf_matches_defaults():

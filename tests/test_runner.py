@@ -34,11 +34,11 @@ def test_cart_default_travels_7_cm_in_one_cycle():
     assert not r.diverged
     x = r.topics["/state"]["q"][:, 1]
     x_d = r.topics["/reference"]["q_d"][:, 1]
-    assert 0.0595 <= m["cart_displacement"] <= 0.0805  # m; the paper's "about 7 cm"; measured 7.109
+    assert 0.0595 <= m["cart_displacement"] <= 0.0805  # m; the paper's "about 7 cm"; measured 7.108 (RK4, box: 7.109)
     assert m["cart_cycles"] == 1 and m["cart_travel_cycle_mean"] == m["cart_displacement"]
-    # the soft friction turns round early at the reversal (crosscheck.friction REASON_CYCLE): measured +1.70 %
+    # the soft friction turns round early at the reversal (crosscheck.friction REASON_CYCLE): measured +1.69 %
     assert abs((x[-1] - x[0]) / (x_d[-1] - x_d[0]) - 1) < 0.03
-    assert m["max_theta"] < 0.02  # rad after 1 s; measured 6.7e-5
+    assert m["max_theta"] < 0.02  # rad after 1 s; measured 5.9e-5 (RK4: 6.7e-5)
     assert -1.0 < m["tau_min"] and m["tau_max"] < 1.0  # N m; measured [-0.65, 0.35]
 
 

@@ -38,7 +38,7 @@ from umsnn_mj.sim.reference import CartReferenceConfig, theta_reference
 TOL_DRIFT = 1e-8  # m
 REASON_DRIFT = (
     "an exact Coulomb contact below its limit does not move; 1e-8 m over the run is 1e-6 of "
-    "the supra-threshold travel (measured 5e-10 m contact, 3.4e-9 m frictionloss)"
+    "the supra-threshold travel (measured 9.8e-10 m contact, 3.4e-9 m frictionloss)"
 )
 TOL_TRAVEL_REL = 0.01
 REASON_TRAVEL = (
@@ -47,17 +47,19 @@ REASON_TRAVEL = (
 )
 REASON_EXCURSION = (
     "elastic, periodic give of the soft friction (solref 0.02 s) at the drive frequency, "
-    "not creep: measured 2.5e-6 m contact, 1.7e-5 m frictionloss; ~4x / 3x margin"
+    "not creep: measured 4.9e-6 m contact (its capsule's two contacts; 2.5e-6 m with the box's "
+    "four), 1.7e-5 m frictionloss; ~2x / 3x margin"
 )
 TOL_CYCLE_REL = 0.03
 REASON_CYCLE = (
     "one cycle of the default theta_d vs stick-slip (same normal-force reading): the soft friction "
     "(solref 0.02 s) turns round ~11 ms (at 8 mm/s) before x_dot reaches 0 at the cycle's reversal, "
-    "so the cart slides back less: measured +1.69 % contact, +1.73 % frictionloss, in proportion to the "
-    "contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the issue's bar"
+    "so the cart slides back less: measured +1.48 % contact (+1.68 % at 2e-5 s), +1.73 % frictionloss, "
+    "in proportion to the contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the "
+    "issue's bar"
 )
 # Settings whose figures are checked, with their excursion tolerance (m).
-CART_CHECKED = {"contact elliptic+noslip20 (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}
+CART_CHECKED = {"contact as shipped (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}
 
 
 class _Motion:
@@ -156,8 +158,8 @@ def analytic_stick_slip_cart(motion, p: VibroCartParams, duration: float, *,
 
 # Friction settings for the MuJoCo cart: (label, friction_model, cone, noslip_iterations)
 CART_SETTINGS = (
-    ("contact elliptic+noslip20 (default)", "contact", None, None),
-    ("contact elliptic, noslip 0", "contact", "elliptic", 0),
+    ("contact as shipped (default)", "contact", None, None),  # models/vibro_cart.xml's numerics
+    ("contact elliptic+noslip20", "contact", "elliptic", 20),
     ("contact pyramidal, noslip 0", "contact", "pyramidal", 0),
     ("contact pyramidal+noslip20", "contact", "pyramidal", 20),
     ("coulomb variant (frictionloss)", "coulomb", None, None),

@@ -64,6 +64,7 @@ class Setting:
 
 
 TODAY = Setting()  # RK4, box corners, elliptic, noslip 20, solver 100 / 1e-8 (MuJoCo's)
+REFERENCE_MJCF = "vibro_cart_reference.xml"  # TODAY as an MJCF (run it with sim.integrator=rk4)
 
 
 def mjcf_setting(path=None) -> Setting:
@@ -103,6 +104,9 @@ GRID = (
     _e(contact="sphere", noslip=0, iterations=5, tolerance=1e-6),
 )
 QUICK_GRID = (TODAY, _e())
+# The shipped default (models/vibro_cart.xml, the cart presets' sim.integrator): see
+# docs/cart_numerics.md for why this one among the settings within the tolerances.
+DEFAULT = _e(contact="capsule", noslip=0)
 
 # Tolerances against TODAY: (figure, kind, bound, reason). kind "rel": |x / x_today - 1|;
 # "range": |x - x_today| / (today's torque range); "abs": |x| itself.
@@ -273,8 +277,10 @@ def run_study(*, grid=GRID, duration: float = 6.6, creep_duration: float = 5.0,
 
 
 def _ncon(model) -> int:
+    """Contacts of the cart at rest, once it has settled on the floor (0.004 s)."""
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    for _ in range(int(round(0.004 / model.opt.timestep))):
+        mujoco.mj_step(model, data)
     return int(data.ncon)
 
 
