@@ -8,7 +8,8 @@ iterations, the constraint solver's iterations and tolerance) is measured for
   loop of the default preset (the fast path, no log) in wall and CPU seconds per simulated
   second, best of ``repeats`` (CPU time is the fairer figure on a shared machine);
 * **the answers that matter**, from that closed loop over one 6.6 s cycle: the travel per
-  cycle (against the reference's x_d), the largest |theta error| after 1 s, the torque range;
+  cycle (against the reference's x_d), the largest |theta error| after 1 s, the torque range
+  (and, reported without a tolerance, the torque's total variation: its chatter);
   and, with the pendulum prescribed (:mod:`umsnn_mj.crosscheck.friction`): the creep under the
   sub-threshold drive (drift of the cycle mean of x, and its largest |x|), the supra-threshold
   travel against the analytic stick-slip cart, and one default cycle against it (the
@@ -176,7 +177,8 @@ def closed_loop(setting: Setting, *, duration: float, repeats: int = 1) -> dict:
             "travel_cm": None if travel is None else 100.0 * travel,
             "x_d_travel_cm": 100.0 * nominal_travel(cfg),
             "theta_err_max": m.get("max_theta"), "theta_err_rms": m.get("rms_theta"),
-            "tau_min": m["tau_min"], "tau_max": m["tau_max"]}
+            "tau_min": m["tau_min"], "tau_max": m["tau_max"],
+            "tau_total_variation": m["tau_total_variation"]}
 
 
 class _Analytic:
@@ -295,6 +297,7 @@ COLUMNS = (  # (key, header, format)
     ("travel_cm", "travel (cm)", "{:.4f}"), ("x_d_travel_cm", "x_d (cm)", "{:.4f}"),
     ("theta_err_max", "max theta err (rad)", "{:.2e}"),
     ("tau_min", "tau min", "{:.4f}"), ("tau_max", "tau max", "{:.4f}"),
+    ("tau_total_variation", "tau TV (N m)", "{:.2f}"),
     ("creep_drift_m", "creep (m)", "{:.1e}"), ("creep_excursion_m", "excursion (m)", "{:.1e}"),
     ("supra_travel_err", "supra travel err (m)", "{:.1e}"),
     ("cycle_travel_rel", "cycle vs stick-slip", "{:.2%}"),
