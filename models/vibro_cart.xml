@@ -12,14 +12,14 @@
   geom (MuJoCo takes the larger of the two).
 
   Numerics (docs/cart_numerics.md, `umsnn-mj study cart-numerics`): Euler, elliptic
-  cone, no noslip iterations, and a capsule skid under the cart (two contacts) as its
-  collision geometry; the visible box does not collide. The cart has no rotational
-  joint, so where the contacts sit does not change its motion. Against the reference
-  numerics (RK4, the box's four corners, noslip 20: models/vibro_cart_reference.xml)
-  one default cycle travels 7.1082 cm against 7.1087 cm, the theta error, torque range,
-  creep and the cross-check's figures stay within the study's tolerances, and the
-  closed loop costs about a fifth (0.31 against 1.61 s of CPU per simulated second,
-  measured on a loaded 2-core machine, 2026-12-18).
+  cone, no noslip iterations, and two spheres under the cart's ends (two contacts) as
+  its collision geometry; the visible box does not collide. The cart has no rotational
+  joint, so where the contacts sit does not change its motion (spheres rather than a
+  capsule: their placement needs no rotation, so the model survives an XML round trip
+  bit for bit). Against the reference numerics (RK4, the box's four corners, noslip 20:
+  models/vibro_cart_reference.xml) one default cycle travels 7.1082 cm against
+  7.1087 cm, and the theta error, torque range, creep and the cross-check's figures stay
+  within the study's tolerances, at about a fifth of the closed loop's CPU time.
   Creep measured by `umsnn-mj crosscheck vibro-cart` (5 s, drive 0.89 of the friction
   limit) is printed there; the elliptic cone is what keeps it small.
 
@@ -65,9 +65,12 @@
       <inertial pos="0 0 0" mass="0.5" diaginertia="0.001 0.001 0.001"/>
       <geom name="cart" type="box" size=".08 .05 .04" material="cart" mass="0"
             friction="0.01 0.005 0.0001" contype="0" conaffinity="0"/>
-      <!-- the collision geometry: a capsule skid along the bottom face (group 3: not drawn) -->
-      <geom name="cart_contact0" type="capsule" fromto="-.07 0 -.03 .07 0 -.03" size=".01"
-            mass="0" group="3" friction="0.01 0.005 0.0001"/>
+      <!-- the collision geometry: two spheres touching the floor under the box's ends
+           (group 3: not drawn) -->
+      <geom name="cart_contact0" type="sphere" pos="-.07 0 -.03" size=".01" mass="0" group="3"
+            friction="0.01 0.005 0.0001"/>
+      <geom name="cart_contact1" type="sphere" pos=".07 0 -.03" size=".01" mass="0" group="3"
+            friction="0.01 0.005 0.0001"/>
       <camera name="follow" mode="trackcom" pos="0 -1.6 0.3" xyaxes="1 0 0 0 0 1" fovy="45"/>
       <body name="pendulum" pos="0 0 0.04">
         <joint name="pendulum" type="hinge" axis="0 -1 0" stiffness="0" damping="0"/>

@@ -153,7 +153,7 @@ def test_vibro_cart_mjcf_matches_defaults():
     assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     # no noslip: with the elliptic cone the cart numerics study measures the same travel and creep
     assert model.opt.noslip_iterations == 0
-    assert vibro_cart.cart_contact_geoms(model) == ["cart_contact0"]  # the capsule skid
+    assert vibro_cart.cart_contact_geoms(model) == ["cart_contact0", "cart_contact1"]  # two spheres
     assert model.ncam >= 1
 
 

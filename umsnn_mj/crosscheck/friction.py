@@ -47,7 +47,7 @@ REASON_TRAVEL = (
 )
 REASON_EXCURSION = (
     "elastic, periodic give of the soft friction (solref 0.02 s) at the drive frequency, "
-    "not creep: measured 4.9e-6 m contact (its capsule's two contacts; 2.5e-6 m with the box's "
+    "not creep: measured 4.9e-6 m contact (its two spheres' contacts; 2.5e-6 m with the box's "
     "four), 1.7e-5 m frictionloss; ~2x / 3x margin"
 )
 TOL_CYCLE_REL = 0.03

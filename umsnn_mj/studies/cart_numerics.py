@@ -100,14 +100,14 @@ GRID = (
     _e(contact="spheres"), _e(contact="capsule"), _e(contact="sphere"),
     _e(cone="pyramidal"), _e(noslip=0), _e(noslip=5), _e(cone="pyramidal", noslip=0),
     _e(iterations=5, tolerance=1e-6),
-    _e(contact="capsule", noslip=0), _e(contact="sphere", noslip=0),
+    _e(contact="spheres", noslip=0), _e(contact="capsule", noslip=0), _e(contact="sphere", noslip=0),
     _e(contact="sphere", noslip=5),
     _e(contact="sphere", noslip=0, iterations=5, tolerance=1e-6),
 )
 QUICK_GRID = (TODAY, _e())
 # The shipped default (models/vibro_cart.xml, the cart presets' sim.integrator): see
 # docs/cart_numerics.md for why this one among the settings within the tolerances.
-DEFAULT = _e(contact="capsule", noslip=0)
+DEFAULT = _e(contact="spheres", noslip=0)
 
 # Tolerances against TODAY: (figure, kind, bound, reason). kind "rel": |x / x_today - 1|;
 # "range": |x - x_today| / (today's torque range); "abs": |x| itself.
