@@ -281,7 +281,7 @@ def run_study(*, grid=GRID, duration: float = 6.6, creep_duration: float = 5.0,
 def _ncon(model) -> int:
     """Contacts of the cart at rest, once it has settled on the floor (0.004 s)."""
     data = mujoco.MjData(model)
-    for _ in range(int(round(0.004 / model.opt.timestep))):
+    for _ in range(round(0.004 / model.opt.timestep)):
         mujoco.mj_step(model, data)
     return int(data.ncon)
 
