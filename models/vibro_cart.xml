@@ -19,7 +19,7 @@
   bit for bit). Against the reference numerics (RK4, the box's four corners, noslip 20:
   models/vibro_cart_reference.xml) one default cycle travels 7.1082 cm against
   7.1087 cm, and the theta error, torque range, creep and the cross-check's figures stay
-  within the study's tolerances, at about a fifth of the closed loop's CPU time.
+  within the study's tolerances, at a quarter to a fifth of the closed loop's CPU time.
   Creep measured by `umsnn-mj crosscheck vibro-cart` (5 s, drive 0.89 of the friction
   limit) is printed there; the elliptic cone is what keeps it small.
 

@@ -105,7 +105,7 @@ def cart_default() -> RunConfig:
 
     * physics and control step 2e-5 s (the paper's gains make the loop too stiff for 1 ms),
       MuJoCo's Euler: at this step it gives RK4's answers (travel 7.1082 against 7.1087 cm) at
-      a fifth of the cost with the MJCF's numerics (docs/cart_numerics.md); the reference
+      a quarter to a fifth of the cost with the MJCF's numerics (docs/cart_numerics.md); the reference
       numerics are ``--mjcf models/vibro_cart_reference.xml --set sim.integrator=rk4``;
     * no cart disturbance (a2 = 0): 0.2 N exceeds the friction limit 0.063 N and pushes the
       cart backwards by metres whatever the pendulum does; a1 = 0.2 on the pendulum stays;
