@@ -62,7 +62,7 @@ def test_shipped_default_is_the_study_default():
     """The MJCF's numerics and the preset's integrator are the study's DEFAULT."""
     assert cn.mjcf_setting() == cn.DEFAULT
     assert get_preset("vibro-cart").sim.integrator == cn.DEFAULT.integrator
-    assert cn.DEFAULT in cn.GRID and cn.TODAY in cn.GRID
+    assert cn.DEFAULT in cn.GRID and cn.REFERENCE in cn.GRID
 
 
 def _row(**kw):
@@ -74,16 +74,16 @@ def _row(**kw):
 
 
 def test_judge_applies_each_tolerance():
-    today = _row()
-    assert cn.judge(_row(), today) == []
-    assert cn.judge(_row(travel_cm=7.11 * 1.009), today) == []
-    assert cn.judge(_row(travel_cm=7.11 * 1.011), today) == ["travel_cm"]
-    assert cn.judge(_row(theta_err_max=6.7e-5 * 1.3), today) == ["theta_err_max"]
-    assert cn.judge(_row(tau_max=0.347 + 0.011), today) == ["tau_max"]  # 1 % of the 1.0 N m range
-    assert cn.judge(_row(creep_drift_m=2e-8), today) == ["creep_drift_m"]
-    assert cn.judge(_row(supra_travel_err=2e-4), today) == ["supra_travel_err"]
-    assert cn.judge(_row(diverged=True), today) == ["diverged"]
-    assert cn.judge(_row(travel_cm=None), today) == []  # not measured (short runs): not judged
+    reference = _row()
+    assert cn.judge(_row(), reference) == []
+    assert cn.judge(_row(travel_cm=7.11 * 1.009), reference) == []
+    assert cn.judge(_row(travel_cm=7.11 * 1.011), reference) == ["travel_cm"]
+    assert cn.judge(_row(theta_err_max=6.7e-5 * 1.3), reference) == ["theta_err_max"]
+    assert cn.judge(_row(tau_max=0.347 + 0.011), reference) == ["tau_max"]  # 1 % of the 1.0 N m range
+    assert cn.judge(_row(creep_drift_m=2e-8), reference) == ["creep_drift_m"]
+    assert cn.judge(_row(supra_travel_err=2e-4), reference) == ["supra_travel_err"]
+    assert cn.judge(_row(diverged=True), reference) == ["diverged"]
+    assert cn.judge(_row(travel_cm=None), reference) == []  # not measured (short runs): not judged
 
 
 @pytest.mark.slow
@@ -100,9 +100,9 @@ def test_study_on_a_tiny_grid_writes_its_table(tmp_path, capsys):
     out = tmp_path / "study"
     paths = cn.write_outputs(study, out)
     assert [p.name for p in paths] == list(cn.OUTPUTS)
-    assert json.loads((out / "cart_numerics.json").read_text())["rows"][0]["setting"] == cn.TODAY.label
+    assert json.loads((out / "cart_numerics.json").read_text())["rows"][0]["setting"] == cn.REFERENCE.label
     md = (out / "cart_numerics.md").read_text()
-    assert md.startswith("| setting |") and cn.TODAY.label in md
+    assert md.startswith("| setting |") and cn.REFERENCE.label in md
     assert (out / "cart_numerics.csv").read_text().count("\n") == len(rows) + 1
     cn.write_outputs(study, out)  # its own folder: rewritten
     (out / "mine.txt").write_text("a user's file")
@@ -116,11 +116,11 @@ def test_default_numerics_stay_within_tolerance_of_the_reference():
     """One 6.6 s cycle of the default preset with the reference numerics (RK4, box, elliptic,
     noslip 20) and with the shipped default: travel within 1 %, theta error within 25 %, torque
     range within 1 % (the study's TOLERANCES)."""
-    today = cn.closed_loop(cn.TODAY, duration=6.6)
+    reference = cn.closed_loop(cn.REFERENCE, duration=6.6)
     new = cn.closed_loop(cn.DEFAULT, duration=6.6)
-    assert cn.judge(new, today) == []
-    assert today["travel_cm"] == pytest.approx(7.11, abs=0.005)  # cm; measured 7.1087
-    assert abs(new["travel_cm"] / today["travel_cm"] - 1) < 0.01  # measured 0.04 %
+    assert cn.judge(new, reference) == []
+    assert reference["travel_cm"] == pytest.approx(7.11, abs=0.005)  # cm; measured 7.1087
+    assert abs(new["travel_cm"] / reference["travel_cm"] - 1) < 0.01  # measured -0.007 %
     assert np.isfinite(new["theta_err_max"]) and new["theta_err_max"] < 1e-4  # rad; measured 5.9e-5
 
 

@@ -56,7 +56,7 @@ REASON_CYCLE = (
     "(solref 0.02 s) turns round ~11 ms (at 8 mm/s) before x_dot reaches 0 at the cycle's reversal, "
     "so the cart slides back less: measured +1.48 % contact (+1.68 % at 2e-5 s), +1.73 % frictionloss, "
     "in proportion to the contact time constant (+0.84 % at 0.01 s, +0.17 % at 0.002 s); 3 % is the "
-    "issue's bar"
+    "bar x_d is held to"
 )
 # Settings whose figures are checked, with their excursion tolerance (m).
 CART_CHECKED = {"contact as shipped (default)": 1e-5, "coulomb variant (frictionloss)": 5e-5}

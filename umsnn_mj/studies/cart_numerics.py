@@ -15,8 +15,8 @@ iterations, the constraint solver's iterations and tolerance) is measured for
   travel against the analytic stick-slip cart, and one default cycle against it (the
   cross-check's figures, here at the study's step).
 
-Each figure is compared with the reference setting (:data:`TODAY`, the numerics the cart
-shipped with: RK4, box corners, elliptic cone, 20 noslip iterations) under the tolerances of
+Each figure is compared with the reference setting (:data:`REFERENCE`: RK4, box corners,
+elliptic cone, 20 noslip iterations, ``models/vibro_cart_reference.xml``) under the tolerances of
 :data:`TOLERANCES` (each with its reason); a setting is *within* when all of them hold. The
 study prints a markdown table and writes ``cart_numerics.{md,csv,json}`` into a folder it
 creates (or one it wrote before).
@@ -64,8 +64,8 @@ class Setting:
                 "tolerance": self.tolerance}
 
 
-TODAY = Setting()  # RK4, box corners, elliptic, noslip 20, solver 100 / 1e-8 (MuJoCo's)
-REFERENCE_MJCF = "vibro_cart_reference.xml"  # TODAY as an MJCF (run it with sim.integrator=rk4)
+REFERENCE = Setting()  # RK4, box corners, elliptic, noslip 20, solver 100 / 1e-8 (MuJoCo's)
+REFERENCE_MJCF = "vibro_cart_reference.xml"  # REFERENCE as an MJCF (run it with sim.integrator=rk4)
 
 
 def mjcf_setting(path=None) -> Setting:
@@ -89,13 +89,13 @@ def mjcf_setting(path=None) -> Setting:
 
 
 def _e(**kw) -> Setting:
-    return dataclasses.replace(TODAY, integrator="euler", **kw)
+    return dataclasses.replace(REFERENCE, integrator="euler", **kw)
 
 
-# One factor at a time around TODAY and around Euler, then the combinations of the cheap ones.
+# One factor at a time around REFERENCE and around Euler, then the combinations of the cheap ones.
 GRID = (
-    TODAY,
-    dataclasses.replace(TODAY, integrator="implicitfast"),
+    REFERENCE,
+    dataclasses.replace(REFERENCE, integrator="implicitfast"),
     _e(),
     _e(contact="spheres"), _e(contact="capsule"), _e(contact="sphere"),
     _e(cone="pyramidal"), _e(noslip=0), _e(noslip=5), _e(cone="pyramidal", noslip=0),
@@ -104,13 +104,13 @@ GRID = (
     _e(contact="sphere", noslip=5),
     _e(contact="sphere", noslip=0, iterations=5, tolerance=1e-6),
 )
-QUICK_GRID = (TODAY, _e())
+QUICK_GRID = (REFERENCE, _e())
 # The shipped default (models/vibro_cart.xml, the cart presets' sim.integrator): see
 # docs/cart_numerics.md for why this one among the settings within the tolerances.
 DEFAULT = _e(contact="spheres", noslip=0)
 
-# Tolerances against TODAY: (figure, kind, bound, reason). kind "rel": |x / x_today - 1|;
-# "range": |x - x_today| / (today's torque range); "abs": |x| itself.
+# Tolerances against REFERENCE: (figure, kind, bound, reason). kind "rel": |x / x_reference - 1|;
+# "range": |x - x_reference| / (reference's torque range); "abs": |x| itself.
 TOLERANCES = (
     ("travel_cm", "rel", 0.01,
      ("the cart's travel per cycle within 1 % of the reference setting's 7.11 cm (the figure "
@@ -219,18 +219,18 @@ def prescribed(setting: Setting, ref: _Analytic, *, cycle: bool = True) -> dict:
     return out
 
 
-def judge(row: dict, today: dict) -> list[str]:
-    """The figures of ``row`` outside their tolerance against ``today`` (empty: within)."""
+def judge(row: dict, reference: dict) -> list[str]:
+    """The figures of ``row`` outside their tolerance against ``reference`` (empty: within)."""
     bad = []
-    span = today["tau_max"] - today["tau_min"]
+    span = reference["tau_max"] - reference["tau_min"]
     for name, kind, bound, _ in TOLERANCES:
         x = row.get(name)
         if x is None:
             continue
         if kind == "rel":
-            ok = today.get(name) is not None and abs(x / today[name] - 1.0) <= bound
+            ok = reference.get(name) is not None and abs(x / reference[name] - 1.0) <= bound
         elif kind == "range":
-            ok = abs(x - today[name]) <= bound * span
+            ok = abs(x - reference[name]) <= bound * span
         else:
             ok = abs(x) <= (row["supra_travel_tol"] if bound is None else bound)
         if not ok:
@@ -243,11 +243,11 @@ def judge(row: dict, today: dict) -> list[str]:
 def run_study(*, grid=GRID, duration: float = 6.6, creep_duration: float = 5.0,
               supra_duration: float = 5.0, cycle: bool = True, repeats: int = 2,
               bare_steps: int = 20000, progress=print) -> dict:
-    """Every setting of ``grid``: cost and answers, judged against the first (``TODAY``)."""
+    """Every setting of ``grid``: cost and answers, judged against the first (``REFERENCE``)."""
     from umsnn_mj.plants import get_plant
 
-    if not grid or grid[0] != TODAY:
-        raise ConfigError("the study's grid starts with the reference setting (TODAY)")
+    if not grid or grid[0] != REFERENCE:
+        raise ConfigError("the study's grid starts with the reference setting (REFERENCE)")
     if not (duration > 0 and creep_duration >= 3.0 and supra_duration >= 0):
         raise ConfigError("cart-numerics: duration > 0, creep_duration >= 3 s (a full cycle "
                           "after the 1 s ramp and one before the end), supra_duration >= 0")
@@ -263,9 +263,9 @@ def run_study(*, grid=GRID, duration: float = 6.6, creep_duration: float = 5.0,
         rows.append(row)
         if progress:
             progress(f"  {s.label}: {row['cpu_per_sim_s']:.2f} s CPU per simulated s")
-    today = rows[0]
+    reference = rows[0]
     for row in rows:
-        row["outside"] = judge(row, today)
+        row["outside"] = judge(row, reference)
         row["within"] = not row["outside"]
         row["real_time_factor"] = 1.0 / row["cpu_per_sim_s"]
     ok = [r for r in rows if r["within"]]
