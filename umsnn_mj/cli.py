@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p = sub.add_parser("run", help="run the adaptive NN controller in closed loop, log every step")
     _plant_arg(p)
-    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1; cart also: pd, computed-torque)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. controller.K1=3, params.a2=0, sim.timestep=1e-4")
     p.add_argument("--duration", type=float, help="simulated seconds (sim.duration)")
@@ -153,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("config", help="print the resolved config: every --set key with its value, "
                                       "default, allowed values and unit")
     _plant_arg(p)
-    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1; cart also: pd, computed-torque)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field (as for run)")
     p.add_argument("--json", action="store_true", help="the resolved config as JSON (config.json's form)")
