@@ -134,3 +134,11 @@ def test_bench_prints_wall_time_per_simulated_second(capsys):
     assert [ln.split()[0] for ln in lines] == ["manipulator", "vibro-cart"]
     cart = lines[1].split()
     assert float(cart[cart.index("loop") + 1]) > 0 and "(step 2e-05 s)" in lines[1]
+
+
+def test_cli_refuses_a_folder_it_did_not_write_before_running(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    from umsnn_mj.cli import main
+
+    assert main(["study", "cart-numerics", "--quick", "--out", str(tmp_path)]) == 2  # one line, at once
+    assert (tmp_path / "notes.txt").read_text() == "mine" and len(list(tmp_path.iterdir())) == 1

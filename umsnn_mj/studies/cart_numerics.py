@@ -341,8 +341,8 @@ def to_csv(study: dict) -> str:
 OUTPUTS = ("cart_numerics.md", "cart_numerics.csv", "cart_numerics.json")
 
 
-def write_outputs(study: dict, out: Path) -> list[Path]:
-    """Write the three files into ``out`` (created; or one holding only these files)."""
+def check_out(out) -> Path:
+    """``out`` if the study may write there: absent, or a folder holding only its own files."""
     out = Path(out)
     if out.exists():
         if not out.is_dir():
@@ -351,6 +351,12 @@ def write_outputs(study: dict, out: Path) -> list[Path]:
         if foreign:
             raise ConfigError(f"{out}: holds files this study did not write ({', '.join(foreign[:3])}); "
                               "choose another --out")
+    return out
+
+
+def write_outputs(study: dict, out: Path) -> list[Path]:
+    """Write the three files into ``out`` (created; or one holding only these files)."""
+    out = check_out(out)
     out.mkdir(parents=True, exist_ok=True)
     texts = (markdown(study), to_csv(study), json.dumps(study, indent=2, allow_nan=False) + "\n")
     paths = []
@@ -365,7 +371,7 @@ def write_outputs(study: dict, out: Path) -> list[Path]:
 
 def study_cli(*, quick: bool = False, out: str | None = None) -> int:
     """``umsnn-mj study cart-numerics``: the whole grid (``--quick``: two settings, short runs)."""
-    root = Path(out) if out else Path("runs") / ("cart-numerics-quick" if quick else "cart-numerics")
+    root = check_out(Path(out) if out else Path("runs") / ("cart-numerics-quick" if quick else "cart-numerics"))
     if quick:
         study = run_study(grid=QUICK_GRID, duration=0.2, creep_duration=3.0, supra_duration=0.0,
                           cycle=False, repeats=1, bare_steps=2000)
