@@ -177,8 +177,9 @@ def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
     return np.array([D[1] @ rho_dot + C[1] @ rho + friction(qd, p)[1]])
 
 
-# The cart's collision geometry on the floor (``load_model(contact=...)``): (type, half size,
-# [(pos)...]) in the cart body's frame, whose origin is 0.04 m above the floor. The cart has no
+# The cart's collision geometry on the floor (``load_model(contact=...)``): (geom type, [its
+# pos, or fromto for the capsule, ...]) in the cart body's frame, whose origin is 0.04 m above
+# the floor; every one reaches down to the box's bottom face (z = -0.04). The cart has no
 # rotational joint, so where the contacts sit does not change the motion; how many there are
 # changes the solver's work (4 box-plane contacts; 2 for the spheres and the capsule; 1 sphere).
 CONTACT_RADIUS = 0.01  # m, the spheres' and the capsule's radius
