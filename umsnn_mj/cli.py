@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p = sub.add_parser("run", help="run the adaptive NN controller (or any law) in closed loop, log every step")
     _plant_arg(p)
-    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1; cart also: pd, computed-torque)")
     _law_arg(p)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. controller.K1=3, params.a2=0, sim.timestep=1e-4")
@@ -144,6 +144,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shorter rollouts for a smoke test (the task's criteria judge them as they are)")
     p.add_argument("--no-progress", action="store_true")
 
+    p = sub.add_parser("study", help="a measurement study: cart-numerics (the cart's integrator, "
+                                     "contacts and solver: cost against accuracy)")
+    p.add_argument("name", choices=("cart-numerics",))
+    p.add_argument("--quick", action="store_true", help="two settings, short runs (a smoke test)")
+    p.add_argument("--out", default=None, help="folder (default runs/<name>, -quick with --quick)")
+
     p = sub.add_parser("summarize", help="plots and summary.md of a sweep's results folder")
     p.add_argument("out", help="the sweep's results folder")
 
@@ -184,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("config", help="print the resolved config: every --set key with its value, "
                                       "default, allowed values and unit")
     _plant_arg(p)
-    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1)")
+    p.add_argument("--preset", default="default", help="default, paper-literal (arm also: theorem1; cart also: pd, computed-torque)")
     _law_arg(p)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field (as for run)")
@@ -381,6 +387,10 @@ def _dispatch(args) -> int:
         return robustness_cli(plant=args.plant, laws=laws, quick=args.quick, backend=args.backend,
                               address=args.address, workers=args.workers, out=args.out,
                               progress=not args.no_progress, duration=args.duration, seeds=args.seeds)
+    if args.command == "study":
+        from umsnn_mj.studies.cart_numerics import study_cli
+
+        return study_cli(quick=args.quick, out=args.out)
     if args.command == "summarize":
         from umsnn_mj.studies.sweep import summarize_cli
 
