@@ -37,8 +37,12 @@ def episode(env, policy):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", default="manipulator", choices=["manipulator", "vibro-cart"])
-    ap.add_argument("--seconds", type=float, default=None, help="simulated time (default: "
-                    + ", ".join(f"{k} {v:g} s" for k, v in SECONDS.items()) + ")")
+    ap.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help="simulated time (default: " + ", ".join(f"{k} {v:g} s" for k, v in SECONDS.items()) + ")",
+    )
     ap.add_argument("--seed", type=int, default=0, help="seed of the random policy")
     args = ap.parse_args(argv)
     seconds = args.seconds if args.seconds is not None else SECONDS[args.plant]
@@ -54,17 +58,23 @@ def main(argv=None):
     plant = get_plant(args.plant)
     (c, n), (uc, un) = plant.labels, plant.units
     dt = env.control_timestep()
-    print(f"{args.plant}, {seconds:g} s = {round(seconds / dt)} steps of {dt:g} s; "
-          f"action in [{spec.minimum[0]:g}, {spec.maximum[0]:g}] N m; reward per step in [0, 1]")
-    print(f"{'policy':12s} {'return':>9s} {'rms ' + c:>12s} {'max ' + c:>12s} {'rms ' + n:>12s} "
-          f"{'max ' + n:>12s} {'wall':>6s}")
+    print(
+        f"{args.plant}, {seconds:g} s = {round(seconds / dt)} steps of {dt:g} s; "
+        f"action in [{spec.minimum[0]:g}, {spec.maximum[0]:g}] N m; reward per step in [0, 1]"
+    )
+    print(
+        f"{'policy':12s} {'return':>9s} {'rms ' + c:>12s} {'max ' + c:>12s} {'rms ' + n:>12s} "
+        f"{'max ' + n:>12s} {'wall':>6s}"
+    )
     for name, policy in policies.items():
         t0 = time.perf_counter()
         ret, e = episode(env, policy)
         wall = time.perf_counter() - t0
         rms, mx = np.sqrt(np.mean(e**2, axis=0)), np.abs(e).max(axis=0)
-        print(f"{name:12s} {ret:9.1f} {rms[0]:8.2e} {uc:3s} {mx[0]:8.2e} {uc:3s} "
-              f"{rms[1]:8.2e} {un:3s} {mx[1]:8.2e} {un:3s} {wall:5.1f}s")
+        print(
+            f"{name:12s} {ret:9.1f} {rms[0]:8.2e} {uc:3s} {mx[0]:8.2e} {uc:3s} "
+            f"{rms[1]:8.2e} {un:3s} {mx[1]:8.2e} {un:3s} {wall:5.1f}s"
+        )
 
 
 if __name__ == "__main__":

@@ -19,8 +19,9 @@ class McapShim:
         self._channels: dict[str, int] = {}
         self._seq: dict[str, int] = {}
 
-    def add_channel(self, topic: str, *, schema_name: str, schema_encoding: str,
-                    schema_data: bytes, message_encoding: str) -> int:
+    def add_channel(
+        self, topic: str, *, schema_name: str, schema_encoding: str, schema_data: bytes, message_encoding: str
+    ) -> int:
         sid = self._w.register_schema(name=schema_name, encoding=schema_encoding, data=schema_data)
         cid = self._w.register_channel(topic=topic, message_encoding=message_encoding, schema_id=sid)
         self._channels[topic] = cid
@@ -33,8 +34,7 @@ class McapShim:
         if len(times) != len(payloads):
             raise ValueError(f"{topic}: {len(times)} times for {len(payloads)} payloads")
         for lt, data in zip(times, payloads):
-            self._w.add_message(channel_id=cid, log_time=lt, publish_time=lt, data=data,
-                                sequence=self._seq[topic])
+            self._w.add_message(channel_id=cid, log_time=lt, publish_time=lt, data=data, sequence=self._seq[topic])
             self._seq[topic] += 1
 
     def finish(self) -> None:

@@ -22,8 +22,14 @@ def npm_folder(d: Path, packages: list[str], scripts: list[Path]) -> Path:
         pytest.skip("node/npm not installed")
     (d / "package.json").write_text('{"name": "umsnn-js-check", "private": true}')
     try:
-        r = subprocess.run(["npm", "install", "--no-audit", "--no-fund", *packages], check=False, cwd=d,
-                           capture_output=True, text=True, timeout=240)
+        r = subprocess.run(
+            ["npm", "install", "--no-audit", "--no-fund", *packages],
+            check=False,
+            cwd=d,
+            capture_output=True,
+            text=True,
+            timeout=240,
+        )
     except subprocess.TimeoutExpired:
         pytest.skip("npm install timed out (no registry?)")
     if r.returncode != 0 and any(code in r.stderr for code in _OFFLINE):

@@ -66,9 +66,18 @@ def test_shipped_default_is_the_study_default():
 
 
 def _row(**kw):
-    row = {"travel_cm": 7.11, "theta_err_max": 6.7e-5, "tau_min": -0.655, "tau_max": 0.347,
-           "creep_drift_m": 1e-10, "creep_excursion_m": 2.5e-6, "supra_travel_err": 1e-6,
-           "supra_travel_tol": 1e-4, "cycle_travel_rel": 0.017, "diverged": False}
+    row = {
+        "travel_cm": 7.11,
+        "theta_err_max": 6.7e-5,
+        "tau_min": -0.655,
+        "tau_max": 0.347,
+        "creep_drift_m": 1e-10,
+        "creep_excursion_m": 2.5e-6,
+        "supra_travel_err": 1e-6,
+        "supra_travel_tol": 1e-4,
+        "cycle_travel_rel": 0.017,
+        "diverged": False,
+    }
     row.update(kw)
     return row
 
@@ -88,8 +97,16 @@ def test_judge_applies_each_tolerance():
 
 @pytest.mark.slow
 def test_study_on_a_tiny_grid_writes_its_table(tmp_path, capsys):
-    study = cn.run_study(grid=cn.QUICK_GRID, duration=0.05, creep_duration=3.0,
-                         supra_duration=0.0, cycle=False, repeats=1, bare_steps=200, progress=None)
+    study = cn.run_study(
+        grid=cn.QUICK_GRID,
+        duration=0.05,
+        creep_duration=3.0,
+        supra_duration=0.0,
+        cycle=False,
+        repeats=1,
+        bare_steps=200,
+        progress=None,
+    )
     rows = study["rows"]
     assert [r["setting"] for r in rows] == [s.label for s in cn.QUICK_GRID]
     for r in rows:

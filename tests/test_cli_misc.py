@@ -24,10 +24,14 @@ def test_config_lists_every_key_set_accepts(plant, capsys):
     rows = describe(cfg)
     keys = [r["key"] for r in rows if "<" not in r["key"]]
     # every listed key takes its own value back unchanged; and nothing is missing
-    assert apply_overrides(cfg, [f"{r['key']}={r['value']}" for r in rows
-                                 if "<" not in r["key"] and r["key"] != "mjcf"]) == cfg
-    n_fields = sum(len(getattr(type(getattr(cfg, s)), "__dataclass_fields__"))
-                   for s in ("params", "controller", "baseline", "reference", "sim", "log", "perturb"))
+    assert (
+        apply_overrides(cfg, [f"{r['key']}={r['value']}" for r in rows if "<" not in r["key"] and r["key"] != "mjcf"])
+        == cfg
+    )
+    n_fields = sum(
+        len(type(getattr(cfg, s)).__dataclass_fields__)
+        for s in ("params", "controller", "baseline", "reference", "sim", "log", "perturb")
+    )
     assert len([k for k in keys if "." in k]) == n_fields
     assert all(r["allowed"] for r in rows)
     units = {r["key"]: r["description"] for r in rows}
@@ -49,8 +53,7 @@ def test_layout_writes_json_per_plant(tmp_path, capsys):
     assert main(["layout", "vibro-cart", "-o", str(tmp_path / "cart.json")]) == 0
     assert json.loads((tmp_path / "cart.json").read_text())["configById"]
     assert main(["layout", "-o", str(tmp_path / "fox.json")]) == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["cart.json", "fox-manipulator.json",
-                                                          "fox-vibro-cart.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cart.json", "fox-manipulator.json", "fox-vibro-cart.json"]
 
 
 def test_render_too_large_and_plot_mixed_plants_name_what_is_wrong(tmp_path, capsys):
@@ -66,14 +69,27 @@ def test_render_too_large_and_plot_mixed_plants_name_what_is_wrong(tmp_path, cap
     if backend_available() is None:
         pytest.skip("no headless OpenGL backend (EGL/OSMesa) on this machine")
     out = tmp_path / "v" / "big.mp4"
-    assert main(["render", str(arm / "log.mcap"), "-o", str(out), "--width", "100000", "--height",
-                 "100000", "--no-progress"]) == 2
+    assert (
+        main(
+            [
+                "render",
+                str(arm / "log.mcap"),
+                "-o",
+                str(out),
+                "--width",
+                "100000",
+                "--height",
+                "100000",
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--width" in err[0] and "framebuffer" in err[0]
     assert not out.exists()
     # into a folder that does not exist yet: made
-    assert main(["render", str(arm / "log.mcap"), "-o", str(tmp_path / "new" / "dir" / "v.mp4"),
-                 "--no-progress"]) == 0
+    assert main(["render", str(arm / "log.mcap"), "-o", str(tmp_path / "new" / "dir" / "v.mp4"), "--no-progress"]) == 0
 
 
 def test_realtime_needs_live(capsys):

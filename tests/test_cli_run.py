@@ -14,10 +14,13 @@ from umsnn_mj.sim.config import from_dict
 
 def test_run_writes_dir_and_log(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "manipulator", "--duration", "0.5", "--out", str(out), "--no-progress",
-                 "--set", "controller.K1=3"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "log.mcap", "metrics.json",
-                                                     "timing.json"]
+    assert (
+        main(
+            ["run", "manipulator", "--duration", "0.5", "--out", str(out), "--no-progress", "--set", "controller.K1=3"]
+        )
+        == 0
+    )
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "log.mcap", "metrics.json", "timing.json"]
     cfg = from_dict(json.loads((out / "config.json").read_text()))
     assert cfg.controller.K1 == 3.0 and cfg.sim.duration == 0.5
     log = read_log(out / "log.mcap")
@@ -28,7 +31,8 @@ def test_run_writes_dir_and_log(tmp_path, capsys):
     counts = {}
     with open(out / "log.mcap", "rb") as f:
         for _, channel, message, decoded in mcap.reader.make_reader(
-                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=list(log.topics)):
+            f, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages(topics=list(log.topics)):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             assert message.log_time == round(decoded.t * 1e9)
     assert counts == {t: 500 for t in log.topics}
@@ -40,8 +44,7 @@ def test_run_writes_dir_and_log(tmp_path, capsys):
 def test_same_config_same_log_data(tmp_path):
     logs = []
     for name in ("a", "b"):
-        assert main(["run", "vibro-cart", "--duration", "0.05", "--out", str(tmp_path / name),
-                     "--no-progress"]) == 0
+        assert main(["run", "vibro-cart", "--duration", "0.05", "--out", str(tmp_path / name), "--no-progress"]) == 0
         logs.append(read_log(tmp_path / name / "log.mcap"))
     for topic in logs[0].topics:
         for k, v in logs[0].topics[topic].items():
@@ -50,8 +53,7 @@ def test_same_config_same_log_data(tmp_path):
 
 def test_literal_run_diverges_with_exit_3_and_readable_log(tmp_path, capsys):
     out = tmp_path / "lit"
-    assert main(["run", "manipulator", "--preset", "paper-literal", "--out", str(out),
-                 "--no-progress"]) == 3
+    assert main(["run", "manipulator", "--preset", "paper-literal", "--out", str(out), "--no-progress"]) == 3
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "diverged" in err[0]
     log = read_log(out / "log.mcap")
@@ -59,13 +61,16 @@ def test_literal_run_diverges_with_exit_3_and_readable_log(tmp_path, capsys):
     assert 0 < len(log["/control"]["tau"]) < 100
 
 
-@pytest.mark.parametrize("argv,code,needle", [
-    (["run", "pendulum"], 2, "invalid choice"),
-    (["run", "manipulator", "--preset", "nope"], 2, "allowed default"),
-    (["run", "manipulator", "--set", "controller.K1=-1"], 2, "K1"),
-    (["run", "manipulator", "--set", "bogus"], 2, "key=value"),
-    (["run", "manipulator", "--frobnicate"], 2, "unrecognized"),
-])
+@pytest.mark.parametrize(
+    "argv,code,needle",
+    [
+        (["run", "pendulum"], 2, "invalid choice"),
+        (["run", "manipulator", "--preset", "nope"], 2, "allowed default"),
+        (["run", "manipulator", "--set", "controller.K1=-1"], 2, "K1"),
+        (["run", "manipulator", "--set", "bogus"], 2, "key=value"),
+        (["run", "manipulator", "--frobnicate"], 2, "unrecognized"),
+    ],
+)
 def test_bad_input_one_line_nonzero(argv, code, needle, capsys, tmp_path):
     try:
         rc = main(argv + ["--out", str(tmp_path / "x"), "--no-progress"])
@@ -90,8 +95,7 @@ def test_views_refuse_bad_logs_in_one_line(tmp_path, capsys):
     ]
     cart = tmp_path / "cart"
     assert main(["run", "vibro-cart", "--duration", "0.01", "--out", str(cart), "--no-progress"]) == 0
-    cases.append((["plot", str(out / "log.mcap"), str(cart / "log.mcap"), "-o", str(tmp_path / "g")],
-                  "plant"))
+    cases.append((["plot", str(out / "log.mcap"), str(cart / "log.mcap"), "-o", str(tmp_path / "g")], "plant"))
     capsys.readouterr()
     for argv, needle in cases:
         assert main(argv) != 0
@@ -110,8 +114,7 @@ def test_run_with_video(tmp_path):
     if backend_available() is None:
         pytest.skip("no headless OpenGL backend (EGL/OSMesa) on this machine")
     out = tmp_path / "vid"
-    assert main(["run", "manipulator", "--duration", "1", "--out", str(out), "--no-progress",
-                 "--video"]) == 0
+    assert main(["run", "manipulator", "--duration", "1", "--out", str(out), "--no-progress", "--video"]) == 0
     frames = iio.imread(out / "video.mp4")
     assert frames.shape == (30, 480, 640, 3)  # floor(0.999 s * 30 fps) + 1
     assert frames.reshape(30, -1).std(axis=1).min() > 5  # not blank
@@ -122,17 +125,41 @@ def test_run_on_user_mjcf_and_bad_mjcf(tmp_path, capsys):
 
     good = tmp_path / "arm.xml"
     good.write_text(model_path("manipulator.xml").read_text())
-    assert main(["run", "manipulator", "--duration", "0.1", "--mjcf", str(good), "--out",
-                 str(tmp_path / "ok"), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "manipulator",
+                "--duration",
+                "0.1",
+                "--mjcf",
+                str(good),
+                "--out",
+                str(tmp_path / "ok"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     bad = tmp_path / "bad.xml"
     bad.write_text("<mujoco><worldbody><body name='link1'></worldbody></mujoco>")
     renamed = tmp_path / "renamed.xml"
     renamed.write_text(good.read_text().replace('name="elbow"', 'name="knee"'))
     capsys.readouterr()
-    for path, needle in ((bad, "malformed MJCF"), (tmp_path / "none.xml", "not found"),
-                         (renamed, "elbow")):
-        rc = main(["run", "manipulator", "--duration", "0.1", "--mjcf", str(path), "--out",
-                   str(tmp_path / "x"), "--no-progress"])
+    for path, needle in ((bad, "malformed MJCF"), (tmp_path / "none.xml", "not found"), (renamed, "elbow")):
+        rc = main(
+            [
+                "run",
+                "manipulator",
+                "--duration",
+                "0.1",
+                "--mjcf",
+                str(path),
+                "--out",
+                str(tmp_path / "x"),
+                "--no-progress",
+            ]
+        )
         err = capsys.readouterr().err.strip().splitlines()
         assert rc == 2 and len(err) == 1 and needle in err[0], (path, err)
         assert not (tmp_path / "x").exists() and not (tmp_path / "x.partial").exists()

@@ -14,8 +14,9 @@ from umsnn_mj.plants import vibro_cart as cart
 
 def make(**kw):
     cfg = ControllerConfig(**kw)
-    return AdaptiveNNController(cfg, regressor=arm.regressor_c, n_alpha=5, dt=1e-3,
-                                alpha_nominal=arm.ManipulatorParams().alpha())
+    return AdaptiveNNController(
+        cfg, regressor=arm.regressor_c, n_alpha=5, dt=1e-3, alpha_nominal=arm.ManipulatorParams().alpha()
+    )
 
 
 def test_filtered_errors_eqs_17_19_20():
@@ -189,13 +190,13 @@ def test_controller_basis_uses_the_scaled_input():
 
 
 def test_cart_regressor_used_with_four_parameters():
-    c = AdaptiveNNController(ControllerConfig(g_model=9.81), regressor=cart.regressor_c, n_alpha=4,
-                             dt=2e-5)
+    c = AdaptiveNNController(ControllerConfig(g_model=9.81), regressor=cart.regressor_c, n_alpha=4, dt=2e-5)
     out = c.step(0.0, np.array([1.0, 0.0]), np.zeros(2), np.array([1.1, 0.0]), np.zeros(2), np.zeros(2))
     assert np.isfinite(out.tau) and c.state.alpha_hat.shape == (4,)
 
 
 # --- the long-horizon switches (off by default) ------------------------------------------
+
 
 def test_tau_n_saturation():
     c = make(K2=5.0, eta0=0.5, sign="sgn", tau_n_max=0.8)
@@ -268,24 +269,43 @@ def test_wrap_qn_only_for_the_arm():
         apply_overrides(get_preset("vibro-cart"), ["controller.wrap_qn=true"])
 
 
-@pytest.mark.parametrize("kw", [dict(tau_n_max=-1.0), dict(eta_leak=float("nan")), dict(eta_emod=-1.0),
-                                dict(eta_max=-1.0), dict(eta_deadzone=-0.1), dict(eta_step="rk4")])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(tau_n_max=-1.0),
+        dict(eta_leak=float("nan")),
+        dict(eta_emod=-1.0),
+        dict(eta_max=-1.0),
+        dict(eta_deadzone=-0.1),
+        dict(eta_step="rk4"),
+    ],
+)
 def test_bad_switch_values(kw):
     with pytest.raises(ConfigError):
         ControllerConfig(**kw)
 
 
-@pytest.mark.parametrize("kw", [dict(theorem=3), dict(K1=-1.0), dict(sign="sign"),
-                                dict(projection="maybe"), dict(Lambda=(1.0,)), dict(n=0),
-                                dict(rbf_layout="grid"), dict(rbf_scale=(1.0,) * 9 + (0.0,)),
-                                dict(rbf_scale=(1.0,) * 9), dict(rbf_offset=(np.nan,) * 10)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(theorem=3),
+        dict(K1=-1.0),
+        dict(sign="sign"),
+        dict(projection="maybe"),
+        dict(Lambda=(1.0,)),
+        dict(n=0),
+        dict(rbf_layout="grid"),
+        dict(rbf_scale=(1.0,) * 9 + (0.0,)),
+        dict(rbf_scale=(1.0,) * 9),
+        dict(rbf_offset=(np.nan,) * 10),
+    ],
+)
 def test_bad_controller_config(kw):
     with pytest.raises(ConfigError):
         ControllerConfig(**kw)
 
 
 def test_baselines_by_hand():
-    import dataclasses
 
     from umsnn_mj.control.base import Reference
     from umsnn_mj.control.baselines import BaselineConfig

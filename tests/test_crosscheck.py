@@ -63,17 +63,25 @@ def test_stick_slip_integrator_sticks_and_matches_plain_ode():
     p = ManipulatorParams(c1=0.0, c2=0.0, a1=0.0, a2=0.0)
     y0 = np.array([0.09, -0.09, 0.0, 0.0])
     grid = np.linspace(0.0, 1.0, 6)
-    held, _ = cc.integrate_stick_slip(manipulator, p, [100.0, 100.0], lambda t: 2 * np.sin(t),
-                                      y0, grid, with_disturbance=False)
+    held, _ = cc.integrate_stick_slip(
+        manipulator, p, [100.0, 100.0], lambda t: 2 * np.sin(t), y0, grid, with_disturbance=False
+    )
     assert np.array_equal(held, np.tile(y0, (len(grid), 1)))
-    free, n_events = cc.integrate_stick_slip(manipulator, p, [0.0, 0.0], lambda t: 2 * np.sin(t),
-                                             y0, grid, with_disturbance=False)
+    free, n_events = cc.integrate_stick_slip(
+        manipulator, p, [0.0, 0.0], lambda t: 2 * np.sin(t), y0, grid, with_disturbance=False
+    )
     assert n_events == 0
     from scipy.integrate import solve_ivp
 
     def f(t, y):
-        return np.concatenate([y[2:], manipulator.forward_dynamics(
-            y[:2], y[2:], 2 * np.sin(t), t, p, with_friction=False, with_disturbance=False)])
+        return np.concatenate(
+            [
+                y[2:],
+                manipulator.forward_dynamics(
+                    y[:2], y[2:], 2 * np.sin(t), t, p, with_friction=False, with_disturbance=False
+                ),
+            ]
+        )
 
     sol = solve_ivp(f, (0, 1), y0, method="DOP853", rtol=1e-12, atol=1e-13, t_eval=grid)
     np.testing.assert_allclose(free, sol.y.T, atol=1e-10)  # both integrate to ~1e-12
@@ -134,8 +142,7 @@ def test_prescribed_motion_derivatives():
 
 def test_write_json_is_valid_and_leaves_no_temp(tmp_path):
     out = tmp_path / "sub" / "x.json"
-    cc.write_json(out, {"a": float("nan"), "b": np.float64(1.5), "c": np.arange(3),
-                        "d": float("inf")})
+    cc.write_json(out, {"a": float("nan"), "b": np.float64(1.5), "c": np.arange(3), "d": float("inf")})
     assert json.loads(out.read_text()) == {"a": None, "b": 1.5, "c": [0, 1, 2], "d": None}
     assert [p.name for p in out.parent.iterdir()] == ["x.json"]
 
@@ -148,8 +155,11 @@ def test_n_states_below_100_rejected():
 def test_tolerance_exceeded_raises_one_line(monkeypatch, capsys):
     # the tolerance is read in the module of its check: round-off alone now exceeds it
     monkeypatch.setattr(cc.states, "TOL_TERMS", 0.0)
-    monkeypatch.setattr(cc, "check_trajectories", lambda *a, **k: {
-        "plant": "manipulator", "check": "trajectories", "rows": [], "details": {}})
+    monkeypatch.setattr(
+        cc,
+        "check_trajectories",
+        lambda *a, **k: {"plant": "manipulator", "check": "trajectories", "rows": [], "details": {}},
+    )
     with pytest.raises(ToleranceError) as exc:
         cc.crosscheck_cli(plants=["manipulator"], n_states=100)
     assert "exceeded" in str(exc.value) and "\n" not in str(exc.value)
@@ -205,8 +215,9 @@ def test_malformed_mjcf(tmp_path, plant):
 def test_mjcf_without_the_plants_elements(tmp_path, plant):
     """Valid XML without the plant's named bodies: a one-line ModelError naming what is missing."""
     other = tmp_path / "other.xml"
-    other.write_text("<mujoco><worldbody><body name='x'><joint name='j'/>"
-                     "<geom type='sphere' size='.1'/></body></worldbody></mujoco>")
+    other.write_text(
+        "<mujoco><worldbody><body name='x'><joint name='j'/><geom type='sphere' size='.1'/></body></worldbody></mujoco>"
+    )
     with pytest.raises(ModelError) as exc:
         get_plant(plant).load_model(path=other)
     assert "\n" not in str(exc.value) and "no body named" in str(exc.value)

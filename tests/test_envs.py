@@ -76,8 +76,11 @@ def test_gymnasium_check_env(plant):
     # speeds and the cart's x are unbounded, dm_control's Array specs say so) and a [-1, 1]
     # action Box (ours is in N m, as MuJoCo's ctrl; gymnasium.wrappers.RescaleAction gives
     # [-1, 1] to those who want it). Any other warning fails.
-    advice = ("observation space minimum value is -infinity", "observation space maximum value is "
-              "infinity", "we recommend using a symmetric and normalized space")
+    advice = (
+        "observation space minimum value is -infinity",
+        "observation space maximum value is infinity",
+        "we recommend using a symmetric and normalized space",
+    )
     other = [str(w.message) for w in caught if not any(a in str(w.message) for a in advice)]
     assert other == []
     obs, _ = env.reset(seed=0)
@@ -191,10 +194,12 @@ def test_reward_is_dm_controls_tolerance():
     """The closed form equals dm_control's rewards.tolerance, inside and beyond the margins."""
     rng = np.random.default_rng(2)
     for e, u in zip(rng.normal(0, 0.15, 200), rng.uniform(-3, 3, 200)):
-        expected = rewards.tolerance(e, margin=0.1, sigmoid="gaussian", value_at_margin=0.1) * (
-            4 + rewards.tolerance(u, margin=2.0, sigmoid="quadratic", value_at_margin=0.0)) / 5
-        assert envs.reward(e, u, error_margin=0.1, u_max=2.0) == pytest.approx(expected, rel=1e-12,
-                                                                             abs=1e-300)
+        expected = (
+            rewards.tolerance(e, margin=0.1, sigmoid="gaussian", value_at_margin=0.1)
+            * (4 + rewards.tolerance(u, margin=2.0, sigmoid="quadratic", value_at_margin=0.0))
+            / 5
+        )
+        assert envs.reward(e, u, error_margin=0.1, u_max=2.0) == pytest.approx(expected, rel=1e-12, abs=1e-300)
     assert envs.reward(0.0, 0.0, error_margin=0.1, u_max=2.0) == 1.0
     assert envs.reward(0.0, 2.0, error_margin=0.1, u_max=2.0) == 0.8
 
@@ -235,10 +240,12 @@ def test_non_finite_state_is_a_failure(plant):
 
 
 def test_load_applies_preset_and_overrides():
-    env = envs.load("manipulator", preset="theorem1", overrides=["controller.K1=3"], seed=4,
-                    sim={"duration": 2.0}, q0=(0.1, -0.1))
-    expected = apply_overrides(get_preset("manipulator", "theorem1"),
-                               ["controller.K1=3", "seed=4", "sim.duration=2", "q0=0.1,-0.1"])
+    env = envs.load(
+        "manipulator", preset="theorem1", overrides=["controller.K1=3"], seed=4, sim={"duration": 2.0}, q0=(0.1, -0.1)
+    )
+    expected = apply_overrides(
+        get_preset("manipulator", "theorem1"), ["controller.K1=3", "seed=4", "sim.duration=2", "q0=0.1,-0.1"]
+    )
     assert env.task.cfg == expected
     assert envs.ALL_TASKS == (("manipulator", "track"), ("vibro-cart", "track"))
 
@@ -254,16 +261,19 @@ def test_same_actions_same_episode(plant):
         assert ta.reward == tb.reward
 
 
-@pytest.mark.parametrize("call, needle", [
-    (lambda: envs.load("acrobot"), "allowed manipulator, vibro-cart"),
-    (lambda: envs.load("manipulator", "swingup"), "allowed track"),
-    (lambda: envs.load("manipulator", preset="nope"), "allowed default"),
-    (lambda: envs.load("manipulator", duration=3), "allowed seed"),
-    (lambda: envs.load("manipulator", sim=3), "a dict of sim fields"),
-    (lambda: envs.load("manipulator", sim={"durration": 3}), "sim has"),
-    (lambda: envs.load("manipulator", environment_kwargs={"n_sub_steps": 5}), "sim.control_every"),
-    (lambda: envs.load("manipulator", task_kwargs={"error_margin": 0}), "error_margin"),
-])
+@pytest.mark.parametrize(
+    "call, needle",
+    [
+        (lambda: envs.load("acrobot"), "allowed manipulator, vibro-cart"),
+        (lambda: envs.load("manipulator", "swingup"), "allowed track"),
+        (lambda: envs.load("manipulator", preset="nope"), "allowed default"),
+        (lambda: envs.load("manipulator", duration=3), "allowed seed"),
+        (lambda: envs.load("manipulator", sim=3), "a dict of sim fields"),
+        (lambda: envs.load("manipulator", sim={"durration": 3}), "sim has"),
+        (lambda: envs.load("manipulator", environment_kwargs={"n_sub_steps": 5}), "sim.control_every"),
+        (lambda: envs.load("manipulator", task_kwargs={"error_margin": 0}), "error_margin"),
+    ],
+)
 def test_bad_arguments_raise_config_error(call, needle):
     with pytest.raises(ConfigError) as e:
         call()

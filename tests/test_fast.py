@@ -13,25 +13,60 @@ CASES = [
     ("manipulator", "default", []),
     ("manipulator", "theorem1", ["controller.sign=sgn"]),
     ("manipulator", "default", ["controller.use_nn=false", "controller.use_xi=false"]),
-    ("manipulator", "default", ["controller.use_tau_n=false", "controller.use_alpha_adapt=false",
-                                "controller.projection=printed", "controller.W_N=1e-4",
-                                "controller.Upsilon=50"]),
-    ("manipulator", "default", ["controller.use_eta=false", "controller.alpha_hat0=nominal",
-                                "params.gravity=printed", "controller.g_model=9.81",
-                                "controller.regressor_sign=-1", "sim.control_every=2",
-                                "sim.timestep=5e-4"]),
-    ("manipulator", "default", ["controller.rbf_layout=random", "controller.n_nodes=30",
-                                "controller.rbf_seed=3", "controller.rbf_width=1.5",
-                                "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
-                                "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
-                                "controller.Upsilon=20", "controller.W_N=100"]),
+    (
+        "manipulator",
+        "default",
+        [
+            "controller.use_tau_n=false",
+            "controller.use_alpha_adapt=false",
+            "controller.projection=printed",
+            "controller.W_N=1e-4",
+            "controller.Upsilon=50",
+        ],
+    ),
+    (
+        "manipulator",
+        "default",
+        [
+            "controller.use_eta=false",
+            "controller.alpha_hat0=nominal",
+            "params.gravity=printed",
+            "controller.g_model=9.81",
+            "controller.regressor_sign=-1",
+            "sim.control_every=2",
+            "sim.timestep=5e-4",
+        ],
+    ),
+    (
+        "manipulator",
+        "default",
+        [
+            "controller.rbf_layout=random",
+            "controller.n_nodes=30",
+            "controller.rbf_seed=3",
+            "controller.rbf_width=1.5",
+            "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
+            "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
+            "controller.Upsilon=20",
+            "controller.W_N=100",
+        ],
+    ),
     # W_hat rides the ball tr(W^T W) = W_N for most of the run: the projection's case test
     # right after a rescale must not hang on the rounding of a sum
-    ("manipulator", "default", ["sim.duration=3", "controller.rbf_layout=random",
-                                "controller.n_nodes=30", "controller.rbf_width=1.5",
-                                "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
-                                "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
-                                "controller.Upsilon=50", "controller.W_N=1e-3"]),
+    (
+        "manipulator",
+        "default",
+        [
+            "sim.duration=3",
+            "controller.rbf_layout=random",
+            "controller.n_nodes=30",
+            "controller.rbf_width=1.5",
+            "controller.rbf_offset=0,0,0,0,1.5,-10,0,-1,0,0",
+            "controller.rbf_scale=1e-3,0.05,3e-3,6e-3,1.6,11,0.7,1.2,1.1,2.3",
+            "controller.Upsilon=50",
+            "controller.W_N=1e-3",
+        ],
+    ),
     ("vibro-cart", "default", []),
     ("manipulator", "default", ["law=pd"]),
     ("manipulator", "default", ["law=computed-torque", "params.gravity=printed", "params.fv2=0.1"]),
@@ -44,11 +79,13 @@ CASES = [
     ("manipulator", "default", ["controller.eta_emod=5"]),
     ("manipulator", "default", ["controller.eta_max=0.3"]),
     ("manipulator", "default", ["controller.eta_deadzone=0.5"]),
-    ("manipulator", "theorem1", ["controller.tau_n_max=0.02", "controller.eta_step=exact",
-                                 "controller.eta_leak=1", "controller.eta_max=0.45"]),
+    (
+        "manipulator",
+        "theorem1",
+        ["controller.tau_n_max=0.02", "controller.eta_step=exact", "controller.eta_leak=1", "controller.eta_max=0.45"],
+    ),
     ("vibro-cart", "default", ["controller.tau_n_max=0.5", "controller.eta_step=exact"]),
-    ("manipulator", "default", ["controller.wrap_qn=true", "reference.q2d0_offset=3.5",
-                                "controller.tau_n_max=1"]),
+    ("manipulator", "default", ["controller.wrap_qn=true", "reference.q2d0_offset=3.5", "controller.tau_n_max=1"]),
     ("vibro-cart", "default", ["controller.theorem=1", "params.a2=0.2", "controller.use_zeta=false"]),
 ]
 
@@ -97,21 +134,31 @@ def test_layout_matches_kernel_columns(na):
     assert pack_gains(cfg.controller).shape == (N_GAINS,)
 
 
-SWITCHES = [["controller.tau_n_max=0.02"], ["controller.eta_step=exact"], ["controller.eta_leak=5"],
-            ["controller.eta_emod=5"], ["controller.eta_max=0.3"], ["controller.eta_deadzone=0.5"],
-            # the wrap acts only once |q2 - q2d| > pi: start the reference 3.5 rad off
-            ["controller.wrap_qn=true", "reference.q2d0_offset=3.5", "controller.tau_n_max=1"]]
+SWITCHES = [
+    ["controller.tau_n_max=0.02"],
+    ["controller.eta_step=exact"],
+    ["controller.eta_leak=5"],
+    ["controller.eta_emod=5"],
+    ["controller.eta_max=0.3"],
+    ["controller.eta_deadzone=0.5"],
+    # the wrap acts only once |q2 - q2d| > pi: start the reference 3.5 rad off
+    ["controller.wrap_qn=true", "reference.q2d0_offset=3.5", "controller.tau_n_max=1"],
+]
 
 
 @pytest.mark.parametrize("extra", SWITCHES)
 def test_each_switch_acts_in_the_fast_cases(extra):
     """The switch cases above are not vacuous: each changes tau_n or eta within 0.4 s."""
     # from the printed law (the default's long-horizon switches off), with the case's companions
-    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.4", "controller.tau_n_max=0",
-                                                      "controller.wrap_qn=false", *extra[1:]])
+    cfg = apply_overrides(
+        get_preset("manipulator"),
+        ["sim.duration=0.4", "controller.tau_n_max=0", "controller.wrap_qn=false", *extra[1:]],
+    )
     a, b = simulate(cfg, keep=True), simulate(apply_overrides(cfg, extra[:1]), keep=True)
-    ch = [not np.array_equal(a.topics[tp][k], b.topics[tp][k])
-          for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))]
+    ch = [
+        not np.array_equal(a.topics[tp][k], b.topics[tp][k])
+        for tp, k in (("/control", "tau_n"), ("/adaptation", "eta"))
+    ]
     assert any(ch)
 
 

@@ -63,8 +63,14 @@ def _snapshot(folder: Path) -> dict:
 
 
 def _cli(*args, **kw) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "umsnn_mj.cli", *map(str, args)], env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "umsnn_mj.cli", *map(str, args)],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def _alive_with(marker: str) -> list[int]:
@@ -86,8 +92,9 @@ def _alive_with(marker: str) -> list[int]:
 def _mount(path: Path, opts: str) -> bool:
     path.mkdir(exist_ok=True)
     try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)],
-                           check=False, capture_output=True, timeout=10)
+        r = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], check=False, capture_output=True, timeout=10
+        )
     except (OSError, subprocess.TimeoutExpired):
         return False
     return r.returncode == 0
@@ -104,6 +111,7 @@ def _rows(folder: Path) -> list[dict]:
 
 # --- one line (exit 2) for every user-fixable error ----------------------------------------
 
+
 def test_one_line_errors(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     spec = _spec_file(tmp_path / "s.toml")
@@ -112,8 +120,10 @@ def test_one_line_errors(tmp_path, capsys, monkeypatch):
     (tmp_path / "bad.toml").write_bytes(b'name = "\xff"\n')
     (tmp_path / "huge.toml").write_text(
         'plant = "manipulator"\nduration = 0.1\n[grid]\n'
-        + "".join(f'"controller.{k}" = [{", ".join(str(1.0 + i) for i in range(40))}]\n'
-                  for k in ("K1", "K2", "K3", "beta")))
+        + "".join(
+            f'"controller.{k}" = [{", ".join(str(1.0 + i) for i in range(40))}]\n' for k in ("K1", "K2", "K3", "beta")
+        )
+    )
     nojobs = tmp_path / "nojobs"
     nojobs.mkdir()
     (nojobs / "manifest.json").write_text('{"name": "x", "metrics": []}')
@@ -128,10 +138,11 @@ def test_one_line_errors(tmp_path, capsys, monkeypatch):
         (("robustness", "manipulator", "--laws", ","), ["--laws"]),
         (("crosscheck", "--seed", "-1"), ["--seed -1"]),
         (("bench", "--steps", "0"), ["--steps 0"]),
-        (("run", "manipulator", "--duration", "0.0001", "--out", tmp_path / "r0"),
-         ["no control step"]),
-        (("run", "manipulator", "--set", "controller.n_nodes=100000000", "--out", tmp_path / "r1"),
-         ["controller.n_nodes", "100000"]),
+        (("run", "manipulator", "--duration", "0.0001", "--out", tmp_path / "r0"), ["no control step"]),
+        (
+            ("run", "manipulator", "--set", "controller.n_nodes=100000000", "--out", tmp_path / "r1"),
+            ["controller.n_nodes", "100000"],
+        ),
         (("render", tmp_path / "x.mcap", "-o", tmp_path), ["is a directory"]),
         (("render", tmp_path / "x.mcap", "-o", afile / "v.mp4"), ["is a file"]),
         (("render", tmp_path / "x.mcap", "-o", afile), ["exists", "--force"]),
@@ -158,26 +169,51 @@ def test_user_mjcf_is_checked(tmp_path, capsys):
     variants = {
         "noact.xml": (re.sub(r"<actuator>.*?</actuator>", "", xml, flags=re.DOTALL), "no actuator"),
         "dt.xml": (xml.replace('timestep="0.001"', 'timestep="0.002"'), "sets timestep 0.002"),
-        "slide.xml": (xml.replace('name="elbow" type="hinge"', 'name="elbow" type="slide"'),
-                      "joint 'elbow' must be a hinge"),
-        "extra.xml": (xml.replace('<body name="link1" pos="0 0 0">',
-                                  '<body name="link1" pos="0 0 0"><joint name="wobble" '
-                                  'type="slide" axis="0 1 0"/>'), "wobble"),
+        "slide.xml": (
+            xml.replace('name="elbow" type="hinge"', 'name="elbow" type="slide"'),
+            "joint 'elbow' must be a hinge",
+        ),
+        "extra.xml": (
+            xml.replace(
+                '<body name="link1" pos="0 0 0">',
+                '<body name="link1" pos="0 0 0"><joint name="wobble" type="slide" axis="0 1 0"/>',
+            ),
+            "wobble",
+        ),
     }
     # a model that sets no timestep of its own runs at sim.timestep
     (tmp_path / "nodt.xml").write_text(re.sub(r'timestep="[^"]*"', "", xml))
-    rc, _ = _main(capsys, "run", "manipulator", "--mjcf", str(tmp_path / "nodt.xml"), "--duration",
-                  "0.02", "--no-progress", "--out", str(tmp_path / "nodt"))
+    rc, _ = _main(
+        capsys,
+        "run",
+        "manipulator",
+        "--mjcf",
+        str(tmp_path / "nodt.xml"),
+        "--duration",
+        "0.02",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "nodt"),
+    )
     assert rc == 0
     for name, (text, has) in variants.items():
         assert text != xml, name
         (tmp_path / name).write_text(text)
-        _one_line(capsys, "run", "manipulator", "--mjcf", str(tmp_path / name), "--duration", "0.05",
-                  "--out", str(tmp_path / "r"), has=[has])
+        _one_line(
+            capsys,
+            "run",
+            "manipulator",
+            "--mjcf",
+            str(tmp_path / name),
+            "--duration",
+            "0.05",
+            "--out",
+            str(tmp_path / "r"),
+            has=[has],
+        )
     bad = os.fsdecode(bytes(tmp_path / "x") + b"\xff.xml")
     Path(bad).write_text(xml)
-    _one_line(capsys, "run", "manipulator", "--mjcf", bad, "--out", str(tmp_path / "r"),
-              has=["not UTF-8"])
+    _one_line(capsys, "run", "manipulator", "--mjcf", bad, "--out", str(tmp_path / "r"), has=["not UTF-8"])
     assert not list(tmp_path.glob("r*"))
 
 
@@ -196,6 +232,7 @@ def test_force_overwrites_and_help_says_so(tmp_path, capsys):
 
 # --- folders that are not the study's --------------------------------------------------------
 
+
 def test_sweep_never_writes_into_a_users_folder_or_another_specs(tmp_path, capsys):
     user = tmp_path / "mine"
     user.mkdir()
@@ -203,16 +240,14 @@ def test_sweep_never_writes_into_a_users_folder_or_another_specs(tmp_path, capsy
     (user / "status.json").write_text("{}\n")
     before = _snapshot(user)
     spec = _spec_file(tmp_path / "a.toml", name="a")
-    _one_line(capsys, "sweep", str(spec), "--out", str(user), "--no-progress",
-              has=["not a sweep folder"])
+    _one_line(capsys, "sweep", str(spec), "--out", str(user), "--no-progress", has=["not a sweep folder"])
     assert _snapshot(user) == before
 
     out = tmp_path / "sweep"
     run_sweep(parse_spec(spec.read_text(), source="a.toml"), workers=1, progress=False, out=out)
     done = _snapshot(out)
     other = _spec_file(tmp_path / "b.toml", name="b", k1=(4.0,))
-    _one_line(capsys, "sweep", str(other), "--out", str(out), "--no-progress",
-              has=["another spec", "'a'"])
+    _one_line(capsys, "sweep", str(other), "--out", str(out), "--no-progress", has=["another spec", "'a'"])
     assert _snapshot(out) == done
     # the same spec resumes (nothing to run) and leaves an equal table
     rc, _ = _main(capsys, "sweep", str(spec), "--out", str(out), "--no-progress")
@@ -220,8 +255,14 @@ def test_sweep_never_writes_into_a_users_folder_or_another_specs(tmp_path, capsy
 
 
 def test_results_have_each_column_once(tmp_path):
-    spec = parse_spec({"name": "seeds", "plant": "manipulator", "duration": 0.05,
-                       "variants": [{"name": "a", "seed": 1}, {"name": "b", "seed": 2}]})
+    spec = parse_spec(
+        {
+            "name": "seeds",
+            "plant": "manipulator",
+            "duration": 0.05,
+            "variants": [{"name": "a", "seed": 1}, {"name": "b", "seed": 2}],
+        }
+    )
     run_sweep(spec, workers=1, progress=False, out=tmp_path / "s")
     header = (tmp_path / "s" / "results.csv").read_text().splitlines()[0].split(",")
     assert len(header) == len(set(header)) and header.count("seed") == 1
@@ -243,8 +284,13 @@ def test_report_goes_beside_a_users_run(tmp_path, capsys):
     (root / "manipulator-default" / "notes.md").write_text("my notes\n")
     (root / "REPORT.md").write_text("an earlier report\n")
     before = _snapshot(root / "manipulator-default")
-    run = report.ReportRun(name="manipulator-default", plant="manipulator", preset="default",
-                           overrides=["sim.duration=0.05"], label="default")
+    run = report.ReportRun(
+        name="manipulator-default",
+        plant="manipulator",
+        preset="default",
+        overrides=["sim.duration=0.05"],
+        label="default",
+    )
     log = report._ensure(run, root, progress=False)
     assert log == root / "manipulator-default-2" / "log.mcap" and log.is_file()
     assert _snapshot(root / "manipulator-default") == before
@@ -262,24 +308,42 @@ def test_robustness_refuses_a_users_folder(tmp_path, capsys):
     user = tmp_path / "mine"
     user.mkdir()
     (user / "notes.md").write_text("x")
-    _one_line(capsys, "robustness", "manipulator", "--out", str(user), "--quick",
-              has=["holds no manipulator robustness study"])
+    _one_line(
+        capsys,
+        "robustness",
+        "manipulator",
+        "--out",
+        str(user),
+        "--quick",
+        has=["holds no manipulator robustness study"],
+    )
     assert _snapshot(user) == {"notes.md": b"x"}
 
 
 # --- locks -----------------------------------------------------------------------------------
 
+
 def test_a_stale_lock_is_taken_over(tmp_path, capsys):
     """A lock file still locked (by an orphan) whose recorded owner is gone."""
     out = tmp_path / "s"
     out.mkdir()
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          check=False, capture_output=True, text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], check=False, capture_output=True, text=True
+    ).stdout.strip()
     (out / ".lock").write_text(dead + "\n")
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import fcntl, sys, time; f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); "
-        "print('locked', flush=True); time.sleep(60)"), str(out / ".lock")],
-        stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import fcntl, sys, time; f = open(sys.argv[1], 'a'); fcntl.flock(f, fcntl.LOCK_EX); "
+                "print('locked', flush=True); time.sleep(60)"
+            ),
+            str(out / ".lock"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         spec = parse_spec(SHORT_SPEC.format(name="s", duration=0.05, k1="2.0"))
@@ -306,13 +370,15 @@ def test_a_live_lock_is_respected(tmp_path):
 
 # --- full and read-only file systems ---------------------------------------------------------
 
+
 def test_full_disk_while_writing_rows(tmp_path):
     disk = tmp_path / "disk"
     if not _mount(disk, "size=1m"):
         pytest.skip("cannot mount a tmpfs here (needs root / CAP_SYS_ADMIN)")
     try:
-        spec = parse_spec(SHORT_SPEC.format(name="full", duration=0.05,
-                                            k1=", ".join(str(2 + i / 10) for i in range(12))))
+        spec = parse_spec(
+            SHORT_SPEC.format(name="full", duration=0.05, k1=", ".join(str(2 + i / 10) for i in range(12)))
+        )
         filler = disk / "filler"
         with open(filler, "wb") as f:  # leave about 30 kB: the manifest and a few rows fit
             try:
@@ -340,19 +406,22 @@ def test_read_only_folders(tmp_path, capsys, monkeypatch):
     try:
         monkeypatch.chdir(tmp_path)
         spec = _spec_file(tmp_path / "s.toml")
-        for argv in (("sweep", spec, "--out", ro / "s"),
-                     ("robustness", "manipulator", "--out", ro / "r", "--quick"),
-                     ("layout", "manipulator", "-o", ro / "l.json"),
-                     ("render", tmp_path / "x.mcap", "-o", ro / "v.mp4"),
-                     ("plot", tmp_path / "x.mcap", "-o", ro / "figs"),
-                     ("crosscheck", "manipulator", "--json", ro / "c.json"),
-                     ("run", "manipulator", "--duration", "0.05", "--out", ro / "run")):
+        for argv in (
+            ("sweep", spec, "--out", ro / "s"),
+            ("robustness", "manipulator", "--out", ro / "r", "--quick"),
+            ("layout", "manipulator", "-o", ro / "l.json"),
+            ("render", tmp_path / "x.mcap", "-o", ro / "v.mp4"),
+            ("plot", tmp_path / "x.mcap", "-o", ro / "figs"),
+            ("crosscheck", "manipulator", "--json", ro / "c.json"),
+            ("run", "manipulator", "--duration", "0.05", "--out", ro / "run"),
+        ):
             _one_line(capsys, *map(str, argv), has=["read-only" if argv[0] != "run" else "Read-only"])
     finally:
         _umount(ro)
 
 
 # --- outputs that say what they are ----------------------------------------------------------
+
 
 def _short_log(path: Path, plant="manipulator", xml_of=None) -> Path:
     """A 0.05 s log of ``plant``; with ``xml_of``, the MJCF attached is that plant's (a log
@@ -401,8 +470,9 @@ def test_diverged_run_has_no_settling_time():
 
 def test_log_rate_stored_as_used(tmp_path, capsys):
     out = tmp_path / "r"
-    rc, _ = _main(capsys, "run", "manipulator", "--duration", "0.05", "--log-rate", "1e9",
-                  "--no-progress", "--out", str(out))
+    rc, _ = _main(
+        capsys, "run", "manipulator", "--duration", "0.05", "--log-rate", "1e9", "--no-progress", "--out", str(out)
+    )
     assert rc == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["log"]["rate_hz"] == 1000.0 and cfg["requested"] == {"log.rate_hz": 1e9}
@@ -415,14 +485,14 @@ def test_log_rate_stored_as_used(tmp_path, capsys):
 def test_scorecard_says_its_duration():
     from umsnn_mj.studies.robustness import markdown
 
-    card = {"plant": "manipulator", "task": "t", "laws": {}, "families": {}, "duration": 5.0,
-            "task_duration": 60.0}
+    card = {"plant": "manipulator", "task": "t", "laws": {}, "families": {}, "duration": 5.0, "task_duration": 60.0}
     assert "rollouts of 5 s, shorter than the task's 60 s" in markdown(card)
     card["duration"] = 60.0
     assert "Rollouts of 60 s each." in markdown(card) and "Warning" not in markdown(card)
 
 
 # --- signals ---------------------------------------------------------------------------------
+
 
 def test_signal_during_the_last_chunk_is_not_dropped(tmp_path):
     """The loop asks stop() before each chunk; a signal that comes after that (during the
@@ -449,8 +519,7 @@ def _sweep_cmd(spec: Path, out: Path) -> list[str]:
 
 
 def _stop_sweep_and_resume(tmp_path, sig, rng):
-    spec = _spec_file(tmp_path / f"sig{int(sig)}.toml", name="sig", duration=4.0,
-                      k1=[2 + i / 4 for i in range(8)])
+    spec = _spec_file(tmp_path / f"sig{int(sig)}.toml", name="sig", duration=4.0, k1=[2 + i / 4 for i in range(8)])
     out = tmp_path / "out"
     p = _cli(*_sweep_cmd(spec, out))
     manifest = out / "manifest.json"
@@ -465,8 +534,7 @@ def _stop_sweep_and_resume(tmp_path, sig, rng):
     time.sleep(0.3)
     assert _alive_with(str(spec)) == [], "a worker outlived its sweep"
     if p.returncode != 0:  # 0: the sweep had finished before the signal came
-        expect = {signal.SIGTERM: 143, signal.SIGHUP: 129, signal.SIGINT: 130,
-                  signal.SIGKILL: -9}[sig]
+        expect = {signal.SIGTERM: 143, signal.SIGHUP: 129, signal.SIGINT: 130, signal.SIGKILL: -9}[sig]
         assert p.returncode == expect, err
         assert took < 3.0, took  # 1-2 s asked; slack for a loaded 2-core machine
     if sig != signal.SIGKILL and p.returncode != 0:
@@ -512,8 +580,22 @@ def test_rerun_killed_keeps_the_previous_table(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
 def test_robustness_stopped_at_a_random_point_resumes(tmp_path, sig):
-    args = ["robustness", "manipulator", "--quick", "--laws", "pd", "--duration", "0.5",
-            "--seeds", "1", "--out", str(tmp_path / "rob"), "--no-progress", "--workers", "2"]
+    args = [
+        "robustness",
+        "manipulator",
+        "--quick",
+        "--laws",
+        "pd",
+        "--duration",
+        "0.5",
+        "--seeds",
+        "1",
+        "--out",
+        str(tmp_path / "rob"),
+        "--no-progress",
+        "--workers",
+        "2",
+    ]
     p = _cli(*args)
     man = tmp_path / "rob" / "sweep" / "manifest.json"
     while not man.exists() and p.poll() is None:
@@ -553,8 +635,9 @@ def test_run_sighup_early_is_honoured(tmp_path):
 @pytest.mark.slow
 def test_live_realtime_stops_at_once(tmp_path):
     out = tmp_path / "r"
-    p = _cli("run", "manipulator", "--duration", "10", "--no-progress", "--out", out, "--live",
-             "--port", "0", "--realtime")
+    p = _cli(
+        "run", "manipulator", "--duration", "10", "--no-progress", "--out", out, "--live", "--port", "0", "--realtime"
+    )
     line = p.stderr.readline()
     assert line.startswith("live:"), line
     time.sleep(2.0)
@@ -568,10 +651,8 @@ def test_live_realtime_stops_at_once(tmp_path):
 
 def test_render_frame_count_is_checked_first(tmp_path, capsys):
     log = _short_log(tmp_path / "ok.mcap")
-    _one_line(capsys, "render", str(log), "-o", str(tmp_path / "v.mp4"), "--fps", "1e8",
-              has=["frames", "limit"])
-    _one_line(capsys, "render", str(log), "-o", str(tmp_path / "v.mp4"), "--fps", "0",
-              has=["--fps"])
+    _one_line(capsys, "render", str(log), "-o", str(tmp_path / "v.mp4"), "--fps", "1e8", has=["frames", "limit"])
+    _one_line(capsys, "render", str(log), "-o", str(tmp_path / "v.mp4"), "--fps", "0", has=["--fps"])
     assert not (tmp_path / "v.mp4").exists()
 
 
@@ -619,8 +700,21 @@ def test_a_run_that_blows_up_at_once_ends_in_one_line(tmp_path, capfd):
     """Non-finite values from the first step: one line (exit 3), no MuJoCo warning on the
     terminal, metrics.json valid JSON with nulls, the folder named as final."""
     out = tmp_path / "r"
-    rc = cli.main(["run", "manipulator", "--set", "qd0=1e200,0", "--set", "sim.tau_max=1e300",
-                   "--duration", "0.3", "--no-progress", "--out", str(out)])
+    rc = cli.main(
+        [
+            "run",
+            "manipulator",
+            "--set",
+            "qd0=1e200,0",
+            "--set",
+            "sim.tau_max=1e300",
+            "--duration",
+            "0.3",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     o, e = capfd.readouterr()
     assert rc == 3
     lines = [ln for ln in e.splitlines() if ln.strip()]

@@ -37,8 +37,13 @@ def test_foxglove_reader_decodes_every_topic_of_a_default_log(node_reader, plant
 
     cfg = apply_overrides(get_preset(plant), ["sim.duration=0.5" if plant == "manipulator" else "sim.duration=0.05"])
     simulate_logged(cfg, tmp_path / "log.mcap")
-    r = subprocess.run(["node", "read_mcap.js", str(tmp_path / "log.mcap")], cwd=node_reader,
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        ["node", "read_mcap.js", str(tmp_path / "log.mcap")],
+        cwd=node_reader,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     seen = json.loads(r.stdout)
     assert set(seen["topics"]) == set(TOPICS) | set(SCENE_TOPICS)

@@ -37,10 +37,14 @@ def _log_topics(plant: str) -> set[str]:
     t = log["/state"]["t"]
     lt = np.rint(t * 1e9).astype(np.uint64)
     for topic in TOPICS:
-        w.add_channel(topic, schema_name=proto.message_name(topic), schema_encoding="protobuf",
-                      schema_data=proto.file_descriptor_set(topic), message_encoding="protobuf")
-        rows = proto.TopicCodec(topic, n_alpha).encode(
-            t, {k: v for k, v in log[topic].items() if k != "t"})
+        w.add_channel(
+            topic,
+            schema_name=proto.message_name(topic),
+            schema_encoding="protobuf",
+            schema_data=proto.file_descriptor_set(topic),
+            message_encoding="protobuf",
+        )
+        rows = proto.TopicCodec(topic, n_alpha).encode(t, {k: v for k, v in log[topic].items() if k != "t"})
         w.write_messages(topic, lt, [r.tobytes() for r in rows])
     s = SceneStream(get_plant(plant).load_model(), plant)
     register(w, s)
@@ -97,8 +101,7 @@ def test_every_topic_and_field_the_panels_name_is_in_a_log(plant):
 
 
 def test_labels_follow_the_plant():
-    series = [s["label"] for c in layout("vibro-cart")["configById"].values()
-              for s in c.get("paths", [])]
+    series = [s["label"] for c in layout("vibro-cart")["configById"].values() for s in c.get("paths", [])]
     assert "theta" in series and "x_d" in series
 
 

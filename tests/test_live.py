@@ -56,8 +56,7 @@ def _advertised(body: dict) -> dict[str, dict]:
     for c in body["channels"]:
         if "schemaId" in c:  # foxglove.sdk.v1.1
             sc = schemas[c["schemaId"]]
-            c = {**c, "schemaName": sc["name"], "schemaEncoding": sc["encoding"],
-                 "schema": sc["data"]}
+            c = {**c, "schemaName": sc["name"], "schemaEncoding": sc["encoding"], "schema": sc["data"]}
         out[c["topic"]] = c
     return out
 
@@ -77,8 +76,9 @@ def test_a_client_subscribes_and_decodes_what_the_run_sends(subprotocol):
     with LiveServer(port=0, scene=scene, rate_hz=50, scene_rate_hz=30) as live:
         assert set(live.topics()) == set(TOPICS) | {"/tf", "/scene", "/scene/reference"}
         t_end = time.monotonic() + DEADLINE_S
-        with ws_sync.connect(f"ws://127.0.0.1:{live.port}", subprotocols=[subprotocol],
-                             open_timeout=2, close_timeout=1) as ws:
+        with ws_sync.connect(
+            f"ws://127.0.0.1:{live.port}", subprotocols=[subprotocol], open_timeout=2, close_timeout=1
+        ) as ws:
             channels = {}
             while len(channels) < len(live.topics()) and time.monotonic() < t_end:
                 msg = _recv(ws, 0.5)
@@ -91,8 +91,16 @@ def test_a_client_subscribes_and_decodes_what_the_run_sends(subprotocol):
             assert channels["/state"]["schemaName"] == "umsnn_mj.State"
             assert base64.b64decode(channels["/state"]["schema"]) == proto.file_descriptor_set("/state")
             subs = {100 + k: topic for k, topic in enumerate(want)}
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                {"id": sid, "channelId": channels[topic]["id"]} for sid, topic in subs.items()]}))
+            ws.send(
+                json.dumps(
+                    {
+                        "op": "subscribe",
+                        "subscriptions": [
+                            {"id": sid, "channelId": channels[topic]["id"]} for sid, topic in subs.items()
+                        ],
+                    }
+                )
+            )
             classes = {topic: _class(channels[topic]) for topic in want}
             got: dict[str, list] = {topic: [] for topic in want}
             sent: dict[int, bytes] = {}  # log time -> the /state payload the log would hold
@@ -103,11 +111,9 @@ def test_a_client_subscribes_and_decodes_what_the_run_sends(subprotocol):
                 chunk = next(chunks, None)
                 if chunk is not None:
                     t, data = chunk
-                    live.on_chunk(t, data, scene.on_chunk(t, data["/state"]["q"],
-                                                          data["/reference"]["q_d"]))
+                    live.on_chunk(t, data, scene.on_chunk(t, data["/state"]["q"], data["/reference"]["q_d"]))
                     rows = codec.encode(t, data["/state"])
-                    sent.update(zip(np.rint(t * 1e9).astype(np.uint64).tolist(),
-                                    [r.tobytes() for r in rows]))
+                    sent.update(zip(np.rint(t * 1e9).astype(np.uint64).tolist(), [r.tobytes() for r in rows]))
                 while (msg := _recv(ws, 0.02)) is not None:
                     if isinstance(msg, bytes) and msg[0] == 1:
                         sid, log_time = struct.unpack_from("<IQ", msg, 1)
@@ -161,7 +167,7 @@ def test_without_realtime_the_run_never_waits_and_the_browser_is_not_flooded():
     slept = []
     with LiveServer(port=0, realtime=False, rate_hz=50, clock=clock, sleep=slept.append) as live:
         t0 = time.perf_counter()
-        for k, (t, data) in enumerate(_chunks("manipulator", duration=6.0, size=1000)):
+        for t, data in _chunks("manipulator", duration=6.0, size=1000):
             clock.now += 0.1  # the run makes 1 s of simulated time per 0.1 s of wall time
             live.on_chunk(t, data)
         elapsed = time.perf_counter() - t0
@@ -200,17 +206,25 @@ def test_a_live_run_streams_and_logs_what_a_plain_run_logs(tmp_path):
     got: dict[str, list] = {"/state": [], "/tf": []}
     ready, done = threading.Event(), threading.Event()
     with start_live(cfg, model, port=0, realtime=True) as live:
+
         def client():
-            with ws_sync.connect(f"ws://127.0.0.1:{live.port}", subprotocols=[SUBPROTOCOLS[0]],
-                                 open_timeout=2, close_timeout=1) as ws:
+            with ws_sync.connect(
+                f"ws://127.0.0.1:{live.port}", subprotocols=[SUBPROTOCOLS[0]], open_timeout=2, close_timeout=1
+            ) as ws:
                 channels, t_end = {}, time.monotonic() + DEADLINE_S
                 while len(channels) < len(live.topics()) and time.monotonic() < t_end:
                     msg = _recv(ws, 0.5)
                     if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
                         channels.update(_advertised(json.loads(msg)))
                 subs = {1: "/state", 2: "/tf"}
-                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                    {"id": sid, "channelId": channels[tp]["id"]} for sid, tp in subs.items()]}))
+                ws.send(
+                    json.dumps(
+                        {
+                            "op": "subscribe",
+                            "subscriptions": [{"id": sid, "channelId": channels[tp]["id"]} for sid, tp in subs.items()],
+                        }
+                    )
+                )
                 ready.set()
                 while not done.is_set() and time.monotonic() < t_end + DEADLINE_S:
                     msg = _recv(ws, 0.05)
@@ -236,5 +250,4 @@ def test_a_live_run_streams_and_logs_what_a_plain_run_logs(tmp_path):
     assert len(got["/state"]) >= 40 and len(got["/tf"]) >= 20  # 50 Hz and 30 Hz over 1 s
     state = proto.message_class("/state")
     times = [lt for lt, _ in got["/state"]]
-    assert times == sorted(times) and all(round(state.FromString(p).t * 1e9) == lt
-                                          for lt, p in got["/state"])
+    assert times == sorted(times) and all(round(state.FromString(p).t * 1e9) == lt for lt, p in got["/state"])

@@ -34,16 +34,35 @@ def test_foxglove_ws_protocol_client_decodes_state_from_a_live_run(node_client, 
     from umsnn_mj.log import read_log
 
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "umsnn_mj.cli", "run", "manipulator", "--duration", "4",
-           "--live", "--port", "0", "--realtime", "--no-progress", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "umsnn_mj.cli",
+        "run",
+        "manipulator",
+        "--duration",
+        "4",
+        "--live",
+        "--port",
+        "0",
+        "--realtime",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
     run = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         line = run.stderr.readline()  # the run announces its address before the first step
         m = re.search(r"live: (ws://\S+)", line)
         assert m, line
-        r = subprocess.run(["node", JS.name, m.group(1), "/state", str(N), "10"], check=False,
-                           cwd=node_client,
-                           capture_output=True, text=True, timeout=30)
+        r = subprocess.run(
+            ["node", JS.name, m.group(1), "/state", str(N), "10"],
+            check=False,
+            cwd=node_client,
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
         assert r.returncode == 0, r.stderr
         assert run.wait(timeout=60) == 0, run.stderr.read()
     finally:

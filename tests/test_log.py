@@ -15,14 +15,19 @@ from mcap.writer import CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory
 
 from umsnn_mj.errors import ConfigError, LogError
-from umsnn_mj.log import TOPICS, LogWriter, RunLog, read_log
-from umsnn_mj.log import proto
+from umsnn_mj.log import TOPICS, LogWriter, RunLog, proto, read_log
 from umsnn_mj.log.bench import bench_log_writer
 
 N = 1000
 N_ALPHA = 5
-CONFIG = {"plant": "manipulator", "preset": "default", "seed": 7,
-          "gains": {"Lambda": [12.0, 30.0], "K1": 2.0}, "gravity": False, "note": None}
+CONFIG = {
+    "plant": "manipulator",
+    "preset": "default",
+    "seed": 7,
+    "gains": {"Lambda": [12.0, 30.0], "K1": 2.0},
+    "gravity": False,
+    "note": None,
+}
 MJCF = b"<mujoco model='arm'><worldbody/></mujoco>\n"
 
 
@@ -104,7 +109,7 @@ def test_fast_encoding_equals_protobuf_serializer(topic):
     cls = proto.message_class(topic)
     for i in range(len(t)):
         ref = proto.encode_reference(topic, t[i], {k: v[i] for k, v in data[topic].items()}, cls)
-        assert buf[i * codec.size:(i + 1) * codec.size] == ref
+        assert buf[i * codec.size : (i + 1) * codec.size] == ref
 
 
 @pytest.mark.parametrize("topic", list(TOPICS))
@@ -115,7 +120,7 @@ def test_fast_encoding_parses_identically_with_protobuf(topic):
     buf = codec.encode(t, data[topic]).tobytes()
     cls = proto.message_class(topic)
     for i in range(len(t)):
-        msg = cls.FromString(buf[i * codec.size:(i + 1) * codec.size])
+        msg = cls.FromString(buf[i * codec.size : (i + 1) * codec.size])
         assert bits(msg.t) == bits(t[i])
         for name, v in data[topic].items():
             assert np.array_equal(bits(np.asarray(getattr(msg, name))), bits(v[i]))
@@ -411,8 +416,7 @@ def test_other_programs_mcap_is_rejected(tmp_path):
 @pytest.mark.parametrize(
     "change, match",
     [
-        (lambda t, d: d["/state"].update(q=d["/state"]["q"][:, :1]),
-         r"/state q: shape \(10, 1\), expected \(10, 2\)"),
+        (lambda t, d: d["/state"].update(q=d["/state"]["q"][:, :1]), r"/state q: shape \(10, 1\), expected \(10, 2\)"),
         (lambda t, d: d["/control"].update(tau=d["/control"]["tau"][:, None]), r"/control tau: shape"),
         (lambda t, d: d["/adaptation"].update(alpha_hat=np.zeros((10, 4))), r"/adaptation alpha_hat: shape"),
         (lambda t, d: d["/nn"].update(chi=np.zeros(9)), r"/nn chi: shape \(9,\), expected \(10,\)"),

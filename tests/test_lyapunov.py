@@ -26,8 +26,7 @@ from umsnn_mj.studies.lyapunov import (
 def test_q2d0_offset_moves_only_the_reference_start():
     cfg = get_preset("manipulator")
     t = np.arange(2001) * 1e-3
-    r = manipulator_reference(t, cfg.q0, apply_overrides(cfg, ["reference.q2d0_offset=1e-3"]).reference,
-                              cfg.params)
+    r = manipulator_reference(t, cfg.q0, apply_overrides(cfg, ["reference.q2d0_offset=1e-3"]).reference, cfg.params)
     assert r.q_d[0, 1] == cfg.q0[1] - 1e-3
     # the same as integrating from a plant started 1e-3 lower (q1d unchanged)
     s = manipulator_reference(t, (cfg.q0[0], cfg.q0[1] - 1e-3), cfg.reference, cfg.params)
@@ -70,8 +69,9 @@ def test_benettin_without_coupling_is_neutral():
     """q1d constant and no friction: eq 51 is q2dd = -a2 sin(t) / a3, linear in the state, its
     tangent map [[1, t], [0, 1]] grows only linearly: over T seconds Benettin's estimate is
     about ln(T) / T (0.026 at 200 s), not an exponential rate."""
-    cfg = apply_overrides(get_preset("manipulator"),
-                          ["reference.amplitude=0", "reference.ramp=0", "params.c2=0", "q0=0,-0.09"])
+    cfg = apply_overrides(
+        get_preset("manipulator"), ["reference.amplitude=0", "reference.ramp=0", "params.c2=0", "q0=0,-0.09"]
+    )
     b = lyapunov_benettin(cfg, duration=200.0, dt=1e-3, n_dirs=2)
     assert 0.0 <= b["lambda"] < 1.5 * np.log(200.0) / 200.0
     again = lyapunov_benettin(cfg, duration=200.0, dt=1e-3, n_dirs=2)
@@ -110,8 +110,14 @@ def test_zero_dynamics_grid_matches_steps():
 # Linearised about a rest point of eq 51 (q1d = 0, the printed gravity G2 = m2 lc2 g cos(q1 + q2),
 # viscous fv2, no Coulomb term, no disturbance), the tangent dynamics are
 # a3 x'' + fv2 x' +- k x = 0 with k = m2 lc2 g: their exponents are known in closed form.
-KNOWN = ["reference.amplitude=0", "reference.ramp=0", "params.gravity=printed", "params.fv2=0.5",
-         "params.c2=0", "reference.q2d_disturbance=false"]
+KNOWN = [
+    "reference.amplitude=0",
+    "reference.ramp=0",
+    "params.gravity=printed",
+    "params.fv2=0.5",
+    "params.c2=0",
+    "reference.q2d_disturbance=false",
+]
 
 
 def test_benettin_recovers_the_decay_rate_of_a_damped_oscillator():
@@ -145,16 +151,22 @@ def test_starts_integrated_together_equal_one_at_a_time():
     starts = [(-0.09, 0.0), (0.5, 0.5)]
     both = benettin_starts(cfg, starts, duration=30.0, dt=1e-3, n_dirs=2, checkpoints=(20.0,))
     for (x, v), b in zip(starts, both):
-        one = lyapunov_benettin(apply_overrides(cfg, [f"reference.q2d0_offset={cfg.q0[1] - x!r}"]),
-                                duration=30.0, dt=1e-3, n_dirs=2, q2d_dot0=v)
+        one = lyapunov_benettin(
+            apply_overrides(cfg, [f"reference.q2d0_offset={cfg.q0[1] - x!r}"]),
+            duration=30.0,
+            dt=1e-3,
+            n_dirs=2,
+            q2d_dot0=v,
+        )
         assert b["lambda_per_direction"] == one["lambda_per_direction"]
         assert b["start"] == [x, v] and set(b["lambda_at"]) == {20.0}
 
 
 def test_ablation_reports_a_spread_per_variant():
     variants = {"sgn": [], "tanh 1e-6": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=1e-6"]}
-    r = ablation(duration=40.0, n_dirs=1, variants=variants, ramps=(0.0, 3.0), q2d0=(-0.09, 1.0),
-                 q2ddot0=(0.0,), long_duration=0)
+    r = ablation(
+        duration=40.0, n_dirs=1, variants=variants, ramps=(0.0, 3.0), q2d0=(-0.09, 1.0), q2ddot0=(0.0,), long_duration=0
+    )
     for v in r["variants"].values():
         lam = [row["lambda"] for row in v["rows"]]
         assert v["n"] == 4 and len(lam) == 4 and v["min"] <= v["q25"] <= v["median"] <= v["q75"] <= v["max"]
@@ -206,8 +218,14 @@ def test_eq51_with_sgn_follows_mujocos_passive_joint():
     """Driven by the q1 MuJoCo measured, eq 51 with c2 sgn(v) stays on MuJoCo's q2 (the two
     integrators' error at 1 ms, measured 2.5e-4 rad over 5 s; tanh 1e-3: 1.3e-3) while eq 51
     without friction is off by 0.28 rad (~5 s on a loaded machine)."""
-    r = friction_law_vs_plant(duration=5.0, times=(5.0,), laws={
-        "sgn": [], "none": ["reference.q2d_friction=none"],
-        "tanh 1e-3": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=1e-3"]})
+    r = friction_law_vs_plant(
+        duration=5.0,
+        times=(5.0,),
+        laws={
+            "sgn": [],
+            "none": ["reference.q2d_friction=none"],
+            "tanh 1e-3": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=1e-3"],
+        },
+    )
     e = {k: v["5"] for k, v in r["laws"].items()}
     assert e["sgn"] < 1e-3 and e["none"] > 0.1 and e["sgn"] < e["tanh 1e-3"]

@@ -8,16 +8,21 @@ from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.runner import simulate
 from umsnn_mj.studies import nn
 
-SCALED = ["controller.rbf_layout=random", "controller.n_nodes=20", "controller.rbf_span=1",
-          "controller.rbf_width=1",
-          "controller.rbf_offset=-0.000367,0.0254,0.000958,-0.000553,1.57,-11,0.501,-0.885,-0.000837,-0.453",
-          "controller.rbf_scale=0.00113,0.0254,0.00354,0.0055,1.57,10.9,0.658,1.12,1.11,2.29"]
+SCALED = [
+    "controller.rbf_layout=random",
+    "controller.n_nodes=20",
+    "controller.rbf_span=1",
+    "controller.rbf_width=1",
+    "controller.rbf_offset=-0.000367,0.0254,0.000958,-0.000553,1.57,-11,0.501,-0.885,-0.000837,-0.453",
+    "controller.rbf_scale=0.00113,0.0254,0.00354,0.0055,1.57,10.9,0.658,1.12,1.11,2.29",
+]
 
 
 @pytest.fixture(scope="module")
 def short_run():
-    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=1.0", "controller.Upsilon=50",
-                                                      "controller.W_N=0.5", *SCALED])
+    cfg = apply_overrides(
+        get_preset("manipulator"), ["sim.duration=1.0", "controller.Upsilon=50", "controller.W_N=0.5", *SCALED]
+    )
     return cfg, simulate(cfg, keep=True)
 
 
@@ -83,8 +88,9 @@ def test_basis_matrix_is_the_laws_basis():
 
     ctrl = nn._law(cfg)
     z = np.random.default_rng(3).normal(size=(5, 10))
-    want = np.array([rbf.basis(rbf.scaled(zi, ctrl.z_offset, ctrl.z_scale), ctrl.centres,
-                               cfg.controller.rbf_width) for zi in z])
+    want = np.array(
+        [rbf.basis(rbf.scaled(zi, ctrl.z_offset, ctrl.z_scale), ctrl.centres, cfg.controller.rbf_width) for zi in z]
+    )
     np.testing.assert_allclose(nn.basis_matrix(z, cfg.controller), want, rtol=1e-12)
 
 
@@ -105,8 +111,7 @@ def test_chi_hat_stays_nonnegative_while_delta_n_does(short_run):
 
 
 def test_analyse_short_run_is_consistent():
-    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.5", "controller.Upsilon=50",
-                                                      *SCALED])
+    cfg = apply_overrides(get_preset("manipulator"), ["sim.duration=0.5", "controller.Upsilon=50", *SCALED])
     res = nn.analyse(cfg, ls_balls=(10.0,), keep_series=True)
     assert res["replay_max_abs_diff"] < 1e-9
     assert 0 <= res["ls_ratio"] <= res["ls_ratio_in_ball"]["10.0"] <= 1.0 + 1e-12

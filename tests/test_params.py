@@ -92,8 +92,9 @@ def test_manipulator_mjcf_matches_defaults():
 
 
 def test_manipulator_load_model_follows_params():
-    p = ManipulatorParams.rod_inertia(gravity="printed", fv1=0.1, fv2=0.05, c1=0.03, c2=0.01,
-                                      m2=2.5, l1=1.2, lc1=0.6, lc2=0.7)
+    p = ManipulatorParams.rod_inertia(
+        gravity="printed", fv1=0.1, fv2=0.05, c1=0.03, c2=0.01, m2=2.5, l1=1.2, lc1=0.6, lc2=0.7
+    )
     assert p.I1 == pytest.approx(2.0 * 1.2**2 / 12)
     model = manipulator.load_model(p)
     _check_manipulator(model, p)
@@ -140,8 +141,7 @@ def _check_cart(model, p: VibroCartParams, *, contact: bool):
         assert model.dof_frictionloss[_dof(model, "cart_x")] == 0.0
         assert _joint(model, "cart_z") >= 0
     else:
-        assert model.dof_frictionloss[_dof(model, "cart_x")] == pytest.approx(p.coulomb_force,
-                                                                               abs=TOL)
+        assert model.dof_frictionloss[_dof(model, "cart_x")] == pytest.approx(p.coulomb_force, abs=TOL)
         assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "cart_z") == -1
         for g in ("cart", "floor"):
             gid = _geom(model, g)
@@ -176,8 +176,9 @@ def test_vibro_cart_coulomb_mjcf_matches_defaults():
 
 @pytest.mark.parametrize("friction_model", ["contact", "coulomb"])
 def test_vibro_cart_load_model_follows_params(friction_model):
-    p = VibroCartParams(M=0.7, m=0.2, l=0.25, mu=0.02, k=0.1, c=0.05, fv_cart=0.03, g=9.7,
-                        friction_model=friction_model)
+    p = VibroCartParams(
+        M=0.7, m=0.2, l=0.25, mu=0.02, k=0.1, c=0.05, fv_cart=0.03, g=9.7, friction_model=friction_model
+    )
     model = vibro_cart.load_model(p)
     _check_cart(model, p, contact=friction_model == "contact")
 
@@ -217,8 +218,7 @@ def test_motor_range_is_limited(filename):
     r = MOTOR_RANGE[filename]
     module = manipulator if filename == manipulator.MJCF_FILE else vibro_cart
     friction = {"vibro_cart.xml": "contact", "vibro_cart_coulomb.xml": "coulomb"}.get(filename)
-    loaded = (module.load_model() if friction is None
-              else module.load_model(VibroCartParams(friction_model=friction)))
+    loaded = module.load_model() if friction is None else module.load_model(VibroCartParams(friction_model=friction))
     for model in (_raw(filename), loaded):
         act = _id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, module.ACTUATOR)
         assert model.actuator_ctrllimited[act] == 1
@@ -245,8 +245,9 @@ def test_models_found_from_another_working_directory(tmp_path):
         "print('coulomb', load_model(VibroCartParams(friction_model='coulomb')).nbody)\n"
     )
     env = dict(os.environ, PYTHONPATH=str(root))
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["manipulator", "3", "vibro-cart", "3", "coulomb", "3"]
 
@@ -254,11 +255,14 @@ def test_models_found_from_another_working_directory(tmp_path):
 def test_installed_package_ships_its_models(tmp_path):
     """The installed package (no source tree on the path) finds the MJCF files it ships."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    code = ("import umsnn_mj, umsnn_mj.models as m, mujoco\n"
-            "print(umsnn_mj.__file__)\nprint(m.models_dir())\n"
-            "print(mujoco.MjModel.from_xml_path(str(m.model_path('vibro_cart.xml'))).nbody)\n")
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True,
-                         text=True, timeout=60)
+    code = (
+        "import umsnn_mj, umsnn_mj.models as m, mujoco\n"
+        "print(umsnn_mj.__file__)\nprint(m.models_dir())\n"
+        "print(mujoco.MjModel.from_xml_path(str(m.model_path('vibro_cart.xml'))).nbody)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60
+    )
     if out.returncode != 0 and "No module named 'umsnn_mj'" in out.stderr:
         pytest.skip("umsnn_mj is not installed in this interpreter (source checkout only)")
     assert out.returncode == 0, out.stderr
@@ -268,8 +272,10 @@ def test_installed_package_ships_its_models(tmp_path):
         assert models.startswith(os.path.dirname(pkg))
 
 
-@pytest.mark.parametrize("plant,key", [("manipulator", "params.m2=-1"), ("vibro-cart", "params.M=0"),
-                                       ("vibro-cart", "params.friction_model=ice")])
+@pytest.mark.parametrize(
+    "plant,key",
+    [("manipulator", "params.m2=-1"), ("vibro-cart", "params.M=0"), ("vibro-cart", "params.friction_model=ice")],
+)
 def test_a_bad_parameter_error_names_the_key_the_user_typed(plant, key):
     from umsnn_mj.errors import ConfigError
     from umsnn_mj.sim.config import apply_overrides

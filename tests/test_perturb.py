@@ -123,19 +123,34 @@ def test_pushes_are_gaussian_pulses_at_seeded_random_times():
 
 
 def test_pushes_do_not_depend_on_chunking(monkeypatch):
-    extra = ["perturb.push=1,0.5", "perturb.push_interval=0.3", "perturb.q_noise=1e-4,1e-4",
-             "perturb.tau_noise=0.1"]
+    extra = ["perturb.push=1,0.5", "perturb.push_interval=0.3", "perturb.q_noise=1e-4,1e-4", "perturb.tau_noise=0.1"]
     a = run(*extra, duration=1.5)
     monkeypatch.setattr(runner, "CHUNK_STEPS", 211)
     assert_same(a, run(*extra, duration=1.5))
 
 
-ZERO = ["perturb.q_noise=0,0", "perturb.qd_noise=0,0", "perturb.meas_delay=0", "perturb.tau_delay=0",
-        "perturb.tau_lag=0", "perturb.tau_limit=0", "perturb.tau_noise=0", "perturb.push=0,0",
-        "model_error_pct.m2=0"]
-SMALL = ["perturb.q_noise=1e-6,0", "perturb.qd_noise=0,1e-5", "perturb.meas_delay=1",
-         "perturb.tau_delay=1", "perturb.tau_lag=1e-4", "perturb.tau_limit=100", "perturb.tau_noise=1e-6",
-         "perturb.push=1e-3,0 perturb.push_interval=0.2", "model_error_pct.m2=1e-6"]
+ZERO = [
+    "perturb.q_noise=0,0",
+    "perturb.qd_noise=0,0",
+    "perturb.meas_delay=0",
+    "perturb.tau_delay=0",
+    "perturb.tau_lag=0",
+    "perturb.tau_limit=0",
+    "perturb.tau_noise=0",
+    "perturb.push=0,0",
+    "model_error_pct.m2=0",
+]
+SMALL = [
+    "perturb.q_noise=1e-6,0",
+    "perturb.qd_noise=0,1e-5",
+    "perturb.meas_delay=1",
+    "perturb.tau_delay=1",
+    "perturb.tau_lag=1e-4",
+    "perturb.tau_limit=100",
+    "perturb.tau_noise=1e-6",
+    "perturb.push=1e-3,0 perturb.push_interval=0.2",
+    "model_error_pct.m2=1e-6",
+]
 
 
 @pytest.mark.parametrize("zero,small", list(zip(ZERO, SMALL)))
@@ -151,9 +166,18 @@ def test_a_zero_level_changes_nothing_and_a_small_one_does(zero, small):
 
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_compiled_and_readable_loops_apply_the_same_perturbations(plant):
-    extra = ["perturb.q_noise=1e-4,2e-4", "perturb.qd_noise=1e-3,1e-3", "perturb.meas_delay=2",
-             "perturb.tau_delay=1", "perturb.tau_lag=0.01", "perturb.tau_limit=5", "perturb.tau_noise=0.01",
-             "perturb.push=0.5,0.2", "perturb.push_interval=0.1", "model_error_pct.m2=5"]
+    extra = [
+        "perturb.q_noise=1e-4,2e-4",
+        "perturb.qd_noise=1e-3,1e-3",
+        "perturb.meas_delay=2",
+        "perturb.tau_delay=1",
+        "perturb.tau_lag=0.01",
+        "perturb.tau_limit=5",
+        "perturb.tau_noise=0.01",
+        "perturb.push=0.5,0.2",
+        "perturb.push_interval=0.1",
+        "model_error_pct.m2=5",
+    ]
     if plant == "vibro-cart":
         extra[-1] = "model_error_pct.m=5"
     dur = 0.4 if plant == "manipulator" else 0.05
@@ -170,13 +194,16 @@ def test_baselines_get_the_same_channels():
     np.testing.assert_array_equal(applied[3:], np.clip(tau[:-3], -2, 2))
 
 
-@pytest.mark.parametrize("bad,needle", [
-    ("perturb.q_noise=-1,0", "two finite numbers >= 0"),
-    ("perturb.meas_delay=1.5", "an integer"),
-    ("perturb.tau_lag=-0.1", "perturb.tau_lag"),
-    ("perturb.push_width=0", "perturb.push_width"),
-    ("perturb.bogus=1", "perturb has"),
-])
+@pytest.mark.parametrize(
+    "bad,needle",
+    [
+        ("perturb.q_noise=-1,0", "two finite numbers >= 0"),
+        ("perturb.meas_delay=1.5", "an integer"),
+        ("perturb.tau_lag=-0.1", "perturb.tau_lag"),
+        ("perturb.push_width=0", "perturb.push_width"),
+        ("perturb.bogus=1", "perturb has"),
+    ],
+)
 def test_bad_perturbation_values_name_the_key(bad, needle):
     with pytest.raises(ConfigError) as e:
         apply_overrides(get_preset("manipulator"), [bad])

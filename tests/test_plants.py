@@ -33,13 +33,17 @@ ARM_GOLDEN = [
     # q = [0, 0], qd = [1, 2]: cos q2 = 1, sin q2 = 0, cos q1 = cos(q1 + q2) = 1
     #   D11 = 7.2556 + 4.5 = 11.7556, D12 = 2.25 + 1.3778 = 3.6278; C qd = 0
     #   G1 = (4.5 + 1.5) 9.81 = 58.86, G2 = 1.5 * 9.81 = 14.715
-    dict(q=[0.0, 0.0], qd=[1.0, 2.0],
-         D=[[11.7556, 3.6278], [3.6278, 1.3778]], Cqd=[0.0, 0.0], G=[58.86, 14.715]),
+    dict(q=[0.0, 0.0], qd=[1.0, 2.0], D=[[11.7556, 3.6278], [3.6278, 1.3778]], Cqd=[0.0, 0.0], G=[58.86, 14.715]),
     # q = [pi/2, pi/2], qd = [1, -1]: cos q2 = 0, sin q2 = 1, cos q1 = 0, cos(q1 + q2) = -1
     #   h = 2.25: C qd = [-2.25 (-1)(1) - 2.25 (0)(-1), 2.25 * 1] = [2.25, 2.25]
     #   G = [-14.715, -14.715]
-    dict(q=[np.pi / 2, np.pi / 2], qd=[1.0, -1.0],
-         D=[[7.2556, 1.3778], [1.3778, 1.3778]], Cqd=[2.25, 2.25], G=[-14.715, -14.715]),
+    dict(
+        q=[np.pi / 2, np.pi / 2],
+        qd=[1.0, -1.0],
+        D=[[7.2556, 1.3778], [1.3778, 1.3778]],
+        Cqd=[2.25, 2.25],
+        G=[-14.715, -14.715],
+    ),
     # q = [0.3, -1.1], qd = [0.5, -0.7]: cos(-1.1) = 0.4535961214255773,
     #   sin(-1.1) = -0.8912073600614354, cos 0.3 = 0.955336489125606, cos(-0.8) = 0.6967067093471654
     #   D11 = 7.2556 + 4.5 * 0.4535961214... = 9.296782546415098
@@ -48,10 +52,13 @@ ARM_GOLDEN = [
     #       = -0.4210954776290284; C qd2 = h * 0.25 = -0.5013041400345575
     #   G1 = 44.145 * 0.955336489125606 + 14.715 * 0.6967067093471654 = 52.425368540493416
     #   G2 = 14.715 * 0.6967067093471654 = 10.252039228043538
-    dict(q=[0.3, -1.1], qd=[0.5, -0.7],
-         D=[[9.296782546415098, 2.398391273207549], [2.398391273207549, 1.3778]],
-         Cqd=[-0.4210954776290284, -0.5013041400345575],
-         G=[52.425368540493416, 10.252039228043538]),
+    dict(
+        q=[0.3, -1.1],
+        qd=[0.5, -0.7],
+        D=[[9.296782546415098, 2.398391273207549], [2.398391273207549, 1.3778]],
+        Cqd=[-0.4210954776290284, -0.5013041400345575],
+        G=[52.425368540493416, 10.252039228043538],
+    ),
 ]
 
 # --- vibro-cart --------------------------------------------------------------------------------
@@ -60,18 +67,20 @@ ARM_GOLDEN = [
 # C qd = [0, m l sin(th) thd^2],  G = [-m g l sin th, 0]
 CART_GOLDEN = [
     # theta = 0, qd = [1, 0.5]: sin = 0, cos = 1
-    dict(q=[0.0, 0.0], qd=[1.0, 0.5],
-         D=[[0.01242, -0.0414], [-0.0414, 0.638]], Cqd=[0.0, 0.0], G=[0.0, 0.0]),
+    dict(q=[0.0, 0.0], qd=[1.0, 0.5], D=[[0.01242, -0.0414], [-0.0414, 0.638]], Cqd=[0.0, 0.0], G=[0.0, 0.0]),
     # theta = pi/2, qd = [2, -1]: C qd2 = 0.0414 * 1 * 4 = 0.1656, G1 = -0.406134
-    dict(q=[np.pi / 2, 0.3], qd=[2.0, -1.0],
-         D=[[0.01242, 0.0], [0.0, 0.638]], Cqd=[0.0, 0.1656], G=[-0.406134, 0.0]),
+    dict(q=[np.pi / 2, 0.3], qd=[2.0, -1.0], D=[[0.01242, 0.0], [0.0, 0.638]], Cqd=[0.0, 0.1656], G=[-0.406134, 0.0]),
     # theta = 2.5, qd = [-3, 0.2]: cos 2.5 = -0.8011436155469337, sin 2.5 = 0.5984721441039565
     #   D12 = 0.0414 * 0.8011436155... = 0.03316734568364305
     #   C qd2 = 0.0414 * 0.5984721441... * 9 = 0.2229907208931342
     #   G1 = -0.406134 * 0.5984721441... = -0.2430598857735163
-    dict(q=[2.5, -0.4], qd=[-3.0, 0.2],
-         D=[[0.01242, 0.03316734568364305], [0.03316734568364305, 0.638]],
-         Cqd=[0.0, 0.2229907208931342], G=[-0.2430598857735163, 0.0]),
+    dict(
+        q=[2.5, -0.4],
+        qd=[-3.0, 0.2],
+        D=[[0.01242, 0.03316734568364305], [0.03316734568364305, 0.638]],
+        Cqd=[0.0, 0.2229907208931342],
+        G=[-0.2430598857735163, 0.0],
+    ),
 ]
 
 
@@ -83,14 +92,12 @@ def test_manipulator_golden(case):
     Cqd = manipulator.coriolis_matrix(q, qd, p) @ qd
     np.testing.assert_allclose(Cqd, case["Cqd"], rtol=0, atol=GOLD_TOL)
     np.testing.assert_allclose(manipulator.gravity(q, p), case["G"], rtol=0, atol=GOLD_TOL)
-    np.testing.assert_allclose(manipulator.bias(q, qd, p), np.add(case["Cqd"], case["G"]),
-                               rtol=0, atol=GOLD_TOL)
+    np.testing.assert_allclose(manipulator.bias(q, qd, p), np.add(case["Cqd"], case["G"]), rtol=0, atol=GOLD_TOL)
 
 
 def test_manipulator_alpha_golden():
     # the hand-computed alpha of the comment above ARM_GOLDEN
-    np.testing.assert_allclose(ManipulatorParams().alpha(), [7.2556, 2.25, 1.3778, 4.5, 1.5],
-                               rtol=0, atol=GOLD_TOL)
+    np.testing.assert_allclose(ManipulatorParams().alpha(), [7.2556, 2.25, 1.3778, 4.5, 1.5], rtol=0, atol=GOLD_TOL)
 
 
 def test_manipulator_horizontal_has_no_gravity():
@@ -154,8 +161,9 @@ def test_regressor_identity(plant):
     q, qd, rho, rho_dot = _random_args(plant, np.random.default_rng(1))
     for i in range(len(q)):
         lhs = mod.regressor_c(q[i], qd[i], rho[i], rho_dot[i], g) @ p.alpha()
-        row = (mod.mass_matrix(q[i], p) @ rho_dot[i] + mod.coriolis_matrix(q[i], qd[i], p) @ rho[i]
-               + mod.gravity(q[i], p))[0]
+        row = (
+            mod.mass_matrix(q[i], p) @ rho_dot[i] + mod.coriolis_matrix(q[i], qd[i], p) @ rho[i] + mod.gravity(q[i], p)
+        )[0]
         if plant == "vibro-cart":
             row += p.k * q[i][0] + p.c * qd[i][0]
         assert lhs == pytest.approx(row, abs=IDENTITY_TOL)
@@ -168,8 +176,7 @@ def test_manipulator_regressor_horizontal():
     for i in range(len(q)):
         Y = manipulator.regressor_c(q[i], qd[i], rho[i], rho_dot[i], p.g_eff)
         assert Y[3] == 0.0 and Y[4] == 0.0
-        row = (manipulator.mass_matrix(q[i], p) @ rho_dot[i]
-               + manipulator.coriolis_matrix(q[i], qd[i], p) @ rho[i])[0]
+        row = (manipulator.mass_matrix(q[i], p) @ rho_dot[i] + manipulator.coriolis_matrix(q[i], qd[i], p) @ rho[i])[0]
         assert Y @ p.alpha() == pytest.approx(row, abs=IDENTITY_TOL)
 
 
@@ -180,8 +187,12 @@ def test_chi_identity(plant):
     p = _params(plant)
     q, qd, rho, rho_dot = _random_args(plant, np.random.default_rng(3))
     for i in range(len(q)):
-        full = (mod.mass_matrix(q[i], p) @ rho_dot[i] + mod.coriolis_matrix(q[i], qd[i], p) @ rho[i]
-                + mod.gravity(q[i], p) + mod.friction(qd[i], p))
+        full = (
+            mod.mass_matrix(q[i], p) @ rho_dot[i]
+            + mod.coriolis_matrix(q[i], qd[i], p) @ rho[i]
+            + mod.gravity(q[i], p)
+            + mod.friction(qd[i], p)
+        )
         if plant == "vibro-cart":
             full = full + mod.stiffness(q[i], p)
         chi = mod.chi(q[i], qd[i], rho[i], rho_dot[i], p)
@@ -239,9 +250,9 @@ def test_bias_is_coriolis_plus_gravity(plant):
     p = _params(plant)
     q, qd, _, _ = _random_args(plant, np.random.default_rng(6), 20)
     for qi, qdi in zip(q, qd):
-        np.testing.assert_allclose(mod.bias(qi, qdi, p),
-                                   mod.coriolis_matrix(qi, qdi, p) @ qdi + mod.gravity(qi, p),
-                                   rtol=0, atol=IDENTITY_TOL)
+        np.testing.assert_allclose(
+            mod.bias(qi, qdi, p), mod.coriolis_matrix(qi, qdi, p) @ qdi + mod.gravity(qi, p), rtol=0, atol=IDENTITY_TOL
+        )
 
 
 @pytest.mark.parametrize("plant", list(PLANTS))
@@ -253,8 +264,7 @@ def test_forward_dynamics_solves_eq(plant):
     for qi, qdi in zip(q, qd):
         tau, t = 0.7, 1.3
         qdd = mod.forward_dynamics(qi, qdi, tau, t, p)
-        lhs = (mod.mass_matrix(qi, p) @ qdd + mod.bias(qi, qdi, p) + mod.friction(qdi, p)
-               + mod.disturbance(t, p))
+        lhs = mod.mass_matrix(qi, p) @ qdd + mod.bias(qi, qdi, p) + mod.friction(qdi, p) + mod.disturbance(t, p)
         if plant == "vibro-cart":
             lhs = lhs + mod.stiffness(qi, p)
         np.testing.assert_allclose(lhs, [tau, 0.0], rtol=0, atol=1e-12)
@@ -273,17 +283,23 @@ def test_friction_golden():
     np.testing.assert_allclose(manipulator.friction([2.0, -3.0], p), [0.22, -0.32], atol=1e-15)
     # cart: [c thd, fv x_dot + mu (M + m) g sgn(x_dot)], c = 0.01, fv = 0.02: qd = [2, -1]
     pc = VibroCartParams(c=0.01, fv_cart=0.02)
-    np.testing.assert_allclose(vibro_cart.friction([2.0, -1.0], pc), [0.02, -0.02 - 0.0625878],
-                               atol=1e-15)
+    np.testing.assert_allclose(vibro_cart.friction([2.0, -1.0], pc), [0.02, -0.02 - 0.0625878], atol=1e-15)
 
 
 # --- validation --------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("cls,field", [
-    (ManipulatorParams, "m1"), (ManipulatorParams, "I2"), (ManipulatorParams, "lc1"),
-    (VibroCartParams, "M"), (VibroCartParams, "m"), (VibroCartParams, "l"),
-])
+@pytest.mark.parametrize(
+    "cls,field",
+    [
+        (ManipulatorParams, "m1"),
+        (ManipulatorParams, "I2"),
+        (ManipulatorParams, "lc1"),
+        (VibroCartParams, "M"),
+        (VibroCartParams, "m"),
+        (VibroCartParams, "l"),
+    ],
+)
 def test_negative_mass_or_length_rejected(cls, field):
     with pytest.raises(ConfigError) as exc:
         cls(**{field: -1.0})
@@ -292,10 +308,15 @@ def test_negative_mass_or_length_rejected(cls, field):
     assert f".{field} = -1.0" in msg
 
 
-@pytest.mark.parametrize("cls,field", [
-    (ManipulatorParams, "c1"), (ManipulatorParams, "fv2"), (VibroCartParams, "mu"),
-    (VibroCartParams, "k"),
-])
+@pytest.mark.parametrize(
+    "cls,field",
+    [
+        (ManipulatorParams, "c1"),
+        (ManipulatorParams, "fv2"),
+        (VibroCartParams, "mu"),
+        (VibroCartParams, "k"),
+    ],
+)
 def test_negative_friction_rejected(cls, field):
     with pytest.raises(ConfigError, match=field):
         cls(**{field: -0.01})

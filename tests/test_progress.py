@@ -32,4 +32,3 @@ def test_a_bar_on_a_terminal_keeps_its_settings():
     with bar(total=10, file=f, mininterval=0.5) as b:
         b.update(10)
     assert b.mininterval == 0.5
-

@@ -24,16 +24,17 @@ CONFIG = {"plant": "manipulator", "preset": "default", "seed": 0}
 def make_steps(n=N, *, seed=0):
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 1e-3 + rng.uniform(0, 1e-4, n)  # off the ns grid: the window rounds like the writer
-    data = {tp: {f.name: rng.standard_normal((n, f.size) if f.repeated else n)
-                 for f in proto.topic_fields(tp, N_ALPHA)} for tp in TOPICS}
+    data = {
+        tp: {f.name: rng.standard_normal((n, f.size) if f.repeated else n) for f in proto.topic_fields(tp, N_ALPHA)}
+        for tp in TOPICS
+    }
     return t, data
 
 
 def write(path, t, data, *, chunk_size=16 * 1024, batch=700):
     with LogWriter(str(path), n_alpha=N_ALPHA, config=CONFIG, chunk_size=chunk_size) as w:
         for a in range(0, len(t), batch):
-            w.write_steps(t[a:a + batch], {tp: {k: v[a:a + batch] for k, v in d.items()}
-                                           for tp, d in data.items()})
+            w.write_steps(t[a : a + batch], {tp: {k: v[a : a + batch] for k, v in d.items()} for tp, d in data.items()})
         w.finish({"diverged": False})
     return str(path)
 
@@ -246,7 +247,7 @@ def test_other_writers_files_read_the_same(tmp_path, indexes):
             lt = round(t[i] * 1e9)
             for tp in TOPICS:
                 size = codecs[tp].size
-                w.add_message(cids[tp], lt, blobs[tp][i * size:(i + 1) * size], lt, sequence=i)
+                w.add_message(cids[tp], lt, blobs[tp][i * size : (i + 1) * size], lt, sequence=i)
         w.add_metadata("config", {"json": '{"plant": "manipulator"}'})
         w.finish()
     with open_log(path) as lf:

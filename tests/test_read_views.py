@@ -32,8 +32,9 @@ from umsnn_mj.viz.video import (
 needs_gl = pytest.mark.skipif(gl.backend_available() is None, reason="no working headless OpenGL")
 
 
-def write_synthetic(path, *, plant="manipulator", duration=2.0, dt=0.01, config=None, status=None,
-                    spike=None, chunk_size=16 * 1024):
+def write_synthetic(
+    path, *, plant="manipulator", duration=2.0, dt=0.01, config=None, status=None, spike=None, chunk_size=16 * 1024
+):
     """A synthetic RunLog written to an MCAP file (many chunks); returns the path."""
     from umsnn_mj.models import model_path
 
@@ -43,11 +44,15 @@ def write_synthetic(path, *, plant="manipulator", duration=2.0, dt=0.01, config=
     t = src["/state"]["t"]
     data = {tp: {k: v for k, v in f.items() if k != "t"} for tp, f in src.topics.items()}
     xml = model_path("manipulator.xml" if plant == "manipulator" else "vibro_cart.xml").read_bytes()
-    with LogWriter(str(path), n_alpha=data["/adaptation"]["alpha_hat"].shape[1],
-                   config=config or src.config, attachments={"model.xml": xml},
-                   chunk_size=chunk_size) as w:
+    with LogWriter(
+        str(path),
+        n_alpha=data["/adaptation"]["alpha_hat"].shape[1],
+        config=config or src.config,
+        attachments={"model.xml": xml},
+        chunk_size=chunk_size,
+    ) as w:
         for a in range(0, len(t), 5000):
-            w.write_steps(t[a:a + 5000], {tp: {k: v[a:a + 5000] for k, v in d.items()} for tp, d in data.items()})
+            w.write_steps(t[a : a + 5000], {tp: {k: v[a : a + 5000] for k, v in d.items()} for tp, d in data.items()})
         w.finish(status if status is not None else {"diverged": False})
     return str(path)
 
@@ -68,7 +73,7 @@ def test_envelope_keeps_each_columns_min_and_max_and_a_one_sample_spike():
     y[k_up], y[k_down] = 25.0, -13.0  # one sample each
     env = Envelope(0.0, 100.0, columns=200, max_points=1000)
     for a in range(0, len(t), 777):  # pieces that do not line up with the columns
-        env.add(t[a:a + 777], y[a:a + 777])
+        env.add(t[a : a + 777], y[a : a + 777])
     assert env.decimated
     te, ye = env.result()
     assert len(te) == 2 * 200 and np.all(np.diff(te) >= 0)  # two points per column, in time order
@@ -175,24 +180,25 @@ def test_streamed_frames_are_the_whole_logs_frames(tmp_path, plant):
     assert len(ref) == 16  # floor((3.9 - 0.73) / 2 * 10) + 1
     with open_log(path) as lf:
         plan = _plan_of_file(lf, fps=10, speed=2.0, start=0.73, end=3.9)
-        got = [f.copy() for f in _render_plan(plan, width=64, height=48, camera=None, fast=True,
-                                              ghost=True, overlay=True)]
+        got = [
+            f.copy() for f in _render_plan(plan, width=64, height=48, camera=None, fast=True, ghost=True, overlay=True)
+        ]
     assert len(got) == len(ref) and all(np.array_equal(a, b) for a, b in zip(got, ref))
 
 
 @needs_gl
 def test_render_window_writes_the_right_frame_count(tmp_path):
     path = write_synthetic(tmp_path / "log.mcap", duration=6.0, dt=0.01)
-    stats = render_file(path, tmp_path / "v.mp4", fps=10, width=64, height=48, progress=False,
-                        start=2.0, end=5.0, speed=1.5)
+    stats = render_file(
+        path, tmp_path / "v.mp4", fps=10, width=64, height=48, progress=False, start=2.0, end=5.0, speed=1.5
+    )
     assert stats["frames"] == 21 and stats["t_first"] == 2.0 and stats["t_last"] == pytest.approx(5.0)
     import imageio.v2 as imageio
 
     with imageio.get_reader(str(tmp_path / "v.mp4"), format="FFMPEG") as r:
         assert sum(1 for _ in r) == 21
     with pytest.raises(EmptyWindowError):
-        render_file(path, tmp_path / "w.mp4", fps=10, width=64, height=48, progress=False,
-                    start=7.0, end=8.0)
+        render_file(path, tmp_path / "w.mp4", fps=10, width=64, height=48, progress=False, start=7.0, end=8.0)
     assert not any(p.name.startswith("w") for p in tmp_path.iterdir())
 
 
@@ -205,8 +211,10 @@ def run_log(tmp_path_factory):
     from umsnn_mj.cli import main
 
     out = tmp_path_factory.mktemp("info") / "run"
-    assert main(["run", "manipulator", "--duration", "6", "--no-progress", "--set",
-                 "controller.K1=3", "--out", str(out)]) == 0
+    assert (
+        main(["run", "manipulator", "--duration", "6", "--no-progress", "--set", "controller.K1=3", "--out", str(out)])
+        == 0
+    )
     return out / "log.mcap"
 
 

@@ -8,8 +8,14 @@ from umsnn_mj.errors import ConfigError
 from umsnn_mj.plants.vibro_cart import VibroCartParams, drive_force, normal_force
 from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.presets import get_preset
-from umsnn_mj.sim.reference import (CartReferenceConfig, CartXd, cart_reference,
-                                    manipulator_reference, reference_stream, theta_reference)
+from umsnn_mj.sim.reference import (
+    CartReferenceConfig,
+    CartXd,
+    cart_reference,
+    manipulator_reference,
+    reference_stream,
+    theta_reference,
+)
 
 P = VibroCartParams(a2=0.0)
 TH0 = np.pi / 3
@@ -86,8 +92,12 @@ def test_stroke_shape_swings_half_a_radian_about_theta0():
     th, d, _ = theta_reference(np.array([0.0, 2.2, 2.7, 4.9]), TH0, c)
     np.testing.assert_allclose(th, [TH0, TH0 - 0.5, TH0 + 0.5, TH0 - 0.5], atol=1e-14)
     np.testing.assert_allclose(d, 0.0, atol=1e-14)
-    x = cart_reference(grid(6.6), (TH0, 0.0), apply_overrides(
-        get_preset("vibro-cart"), ["reference.shape=stroke", "reference.normal=static"]).reference, P)
+    x = cart_reference(
+        grid(6.6),
+        (TH0, 0.0),
+        apply_overrides(get_preset("vibro-cart"), ["reference.shape=stroke", "reference.normal=static"]).reference,
+        P,
+    )
     # exact switching gives 3.88103 cm (semi-implicit Euler at this step: 3.8814 cm)
     assert x.q_d[-1, 1] == pytest.approx(0.0388103, abs=1e-7)
 
@@ -107,16 +117,19 @@ def test_stream_in_chunks_equals_one_call(extra):
         s.next(t[10:20])
 
 
-@pytest.mark.parametrize("bad,needle", [
-    ("reference.shape=square", "allowed cycle, stroke"),
-    ("reference.slow_fraction=1.2", "slow_fraction = 1.2: must be in (0, 1)"),
-    ("reference.fast_fraction=0.3", "slow_fraction + fast_fraction = 1.05: must be <= 1"),
-    ("reference.theta_lo=1.0471975511965976", "must differ from theta_hi"),
-    ("reference.period=-1", "period = -1.0"),
-    ("reference.theta_hi=inf", "theta_hi = inf: must be finite"),
-    ("reference.blend=-0.5", "blend = -0.5"),
-    ("reference.normal=contact", "allowed dynamic, static"),
-])
+@pytest.mark.parametrize(
+    "bad,needle",
+    [
+        ("reference.shape=square", "allowed cycle, stroke"),
+        ("reference.slow_fraction=1.2", "slow_fraction = 1.2: must be in (0, 1)"),
+        ("reference.fast_fraction=0.3", "slow_fraction + fast_fraction = 1.05: must be <= 1"),
+        ("reference.theta_lo=1.0471975511965976", "must differ from theta_hi"),
+        ("reference.period=-1", "period = -1.0"),
+        ("reference.theta_hi=inf", "theta_hi = inf: must be finite"),
+        ("reference.blend=-0.5", "blend = -0.5"),
+        ("reference.normal=contact", "allowed dynamic, static"),
+    ],
+)
 def test_bad_reference_values_name_the_key(bad, needle):
     with pytest.raises(ConfigError) as e:
         apply_overrides(get_preset("vibro-cart"), [bad])
@@ -126,7 +139,8 @@ def test_bad_reference_values_name_the_key(bad, needle):
 # --- the arm: q2d's friction law in eq 51 -------------------------------------------------------
 
 ARM_FRICTIONS = [
-    [], ["reference.q2d_friction=none"],
+    [],
+    ["reference.q2d_friction=none"],
     ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=2e-5"],
     ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=0.01", "reference.q2d_disturbance=false"],
 ]
@@ -167,11 +181,14 @@ def test_arm_friction_laws_differ_as_they_should():
     assert 0 < np.abs(narrow - sgn).max() < 1e-3
 
 
-@pytest.mark.parametrize("bad,needle", [
-    ("reference.q2d_friction=coulomb", "allowed sgn, tanh, none"),
-    ("reference.q2d_friction_eps=0", "q2d_friction_eps = 0.0: must be a finite number > 0"),
-    ("reference.q2d_friction_eps=nan", "q2d_friction_eps = nan"),
-])
+@pytest.mark.parametrize(
+    "bad,needle",
+    [
+        ("reference.q2d_friction=coulomb", "allowed sgn, tanh, none"),
+        ("reference.q2d_friction_eps=0", "q2d_friction_eps = 0.0: must be a finite number > 0"),
+        ("reference.q2d_friction_eps=nan", "q2d_friction_eps = nan"),
+    ],
+)
 def test_bad_arm_friction_values_name_the_key(bad, needle):
     with pytest.raises(ConfigError) as e:
         apply_overrides(get_preset("manipulator"), [bad])

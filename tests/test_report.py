@@ -2,7 +2,6 @@
 
 import json
 
-import numpy as np
 import pytest
 
 from umsnn_mj.cli import main
@@ -20,8 +19,10 @@ def report(tmp_path_factory):
 def test_report_written_with_figures(report):
     text = (report / "REPORT.md").read_text()
     assert "| claim (paper) |" in text and "Quick mode" in text
-    for plant, figs in (("manipulator", ("fig03", "fig04", "fig05", "fig06", "fig07")),
-                        ("vibro-cart", ("fig09", "fig10", "fig11", "fig12"))):
+    for plant, figs in (
+        ("manipulator", ("fig03", "fig04", "fig05", "fig06", "fig07")),
+        ("vibro-cart", ("fig09", "fig10", "fig11", "fig12")),
+    ):
         names = {p.name for p in (report / "figures" / plant).iterdir()}
         for f in figs:
             assert any(n.startswith(f) and n.endswith(".png") for n in names), (plant, f)

@@ -48,11 +48,12 @@ def test_success_is_the_stated_task():
 
 
 def test_scores_are_fractions_of_the_non_zero_levels():
-    rows = [{"law": "paper", "family": "tau_noise", "level": lv, "seed": 0, "overrides": {}}
-            for lv in (0, 0.1, 0.3)]
-    res = [{"diverged": False, "rms_q1": 1e-3, "tau_min": 0, "tau_max": 1},
-           {"diverged": False, "rms_q1": 1e-3, "tau_min": 0, "tau_max": 1},
-           {"diverged": True, "rms_q1": None, "tau_min": None, "tau_max": None}]
+    rows = [{"law": "paper", "family": "tau_noise", "level": lv, "seed": 0, "overrides": {}} for lv in (0, 0.1, 0.3)]
+    res = [
+        {"diverged": False, "rms_q1": 1e-3, "tau_min": 0, "tau_max": 1},
+        {"diverged": False, "rms_q1": 1e-3, "tau_min": 0, "tau_max": 1},
+        {"diverged": True, "rms_q1": None, "tau_min": None, "tau_max": None},
+    ]
     card = rb.scorecard("manipulator", ["paper"], rows, res)
     assert card["laws"]["paper"]["families"]["tau_noise"] == 0.5  # level 0 does not count
     assert card["laws"]["paper"]["levels"]["tau_noise"] == {"0": 1.0, "0.1": 1.0, "0.3": 0.0}
@@ -60,15 +61,33 @@ def test_scores_are_fractions_of_the_non_zero_levels():
 
 
 def test_unknown_law_is_one_line():
-    with pytest.raises(ConfigError, match="unknown law 'lqr'.*or a scorecard name: paper, theorem1, pd, "
-                                          "computed-torque"):
+    with pytest.raises(
+        ConfigError, match="unknown law 'lqr'.*or a scorecard name: paper, theorem1, pd, computed-torque"
+    ):
         rb.build_spec("manipulator", ["paper", "lqr"], out="x")
 
 
 def test_a_tiny_scorecard_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "rob"
-    assert main(["robustness", "manipulator", "--laws", "paper,pd", "--quick", "--duration", "0.3",
-                 "--out", str(out), "--no-progress", "--workers", "2"]) == 0
+    assert (
+        main(
+            [
+                "robustness",
+                "manipulator",
+                "--laws",
+                "paper,pd",
+                "--quick",
+                "--duration",
+                "0.3",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--workers",
+                "2",
+            ]
+        )
+        == 0
+    )
     card = json.loads((out / "scorecard.json").read_text())
     assert set(card["laws"]) == {"paper", "pd"} and card["quick"]
     assert card["rollouts"] == 2 * (4 * 2 * 2 + 3 * 2 + 7)  # stochastic x levels x seeds + ...
@@ -77,6 +96,21 @@ def test_a_tiny_scorecard_runs_end_to_end(tmp_path, capsys):
         assert (out / f"fig_{f}.png").is_file()
     assert (out / "scores.png").is_file() and "| law |" in (out / "scorecard.md").read_text()
     # resumable: a rerun reuses every finished rollout
-    assert main(["robustness", "manipulator", "--laws", "paper,pd", "--quick", "--duration", "0.3",
-                 "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "robustness",
+                "manipulator",
+                "--laws",
+                "paper,pd",
+                "--quick",
+                "--duration",
+                "0.3",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "sweep" / "status.json").read_text())["complete"]

@@ -1,13 +1,11 @@
 """The closed loop: presets, divergence detection, determinism, overrides, dm_control path."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from umsnn_mj.envs import ControllerPolicy, make_env
 from umsnn_mj.errors import ConfigError
-from umsnn_mj.sim.config import RunConfig, SimConfig, apply_overrides, from_dict
+from umsnn_mj.sim.config import apply_overrides, from_dict
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.run import rollout_metrics
 from umsnn_mj.sim.runner import simulate
@@ -92,16 +90,19 @@ def test_model_error_changes_plant_not_controller():
     assert np.abs(a.topics["/state"]["q"] - b.topics["/state"]["q"]).max() > 0
 
 
-@pytest.mark.parametrize("bad,needle", [
-    (["controller.K9=1"], "controller has"),
-    (["controller.K1=abc"], "a number"),
-    (["controller.sign=sign"], "allowed sgn, tanh"),
-    (["sim.integrator=leapfrog"], "allowed euler"),
-    (["params.m1=-2"], "m1"),
-    (["nonsense=1"], "allowed params"),
-    (["controller.K1"], "key=value"),
-    (["model_error_pct.gravity=3"], "model_error_pct.gravity"),
-])
+@pytest.mark.parametrize(
+    "bad,needle",
+    [
+        (["controller.K9=1"], "controller has"),
+        (["controller.K1=abc"], "a number"),
+        (["controller.sign=sign"], "allowed sgn, tanh"),
+        (["sim.integrator=leapfrog"], "allowed euler"),
+        (["params.m1=-2"], "m1"),
+        (["nonsense=1"], "allowed params"),
+        (["controller.K1"], "key=value"),
+        (["model_error_pct.gravity=3"], "model_error_pct.gravity"),
+    ],
+)
 def test_bad_overrides_name_the_key(bad, needle):
     with pytest.raises(ConfigError) as e:
         apply_overrides(get_preset("manipulator"), bad)
@@ -109,8 +110,7 @@ def test_bad_overrides_name_the_key(bad, needle):
 
 
 def test_config_round_trip():
-    cfg = apply_overrides(get_preset("vibro-cart"), ["controller.theorem=1", "q0=1.0,0.1",
-                                                      "controller.Lambda=3,4"])
+    cfg = apply_overrides(get_preset("vibro-cart"), ["controller.theorem=1", "q0=1.0,0.1", "controller.Lambda=3,4"])
     assert from_dict(cfg.to_dict()) == cfg
     assert cfg.controller.Lambda == (3.0, 4.0) and cfg.q0 == (1.0, 0.1)
 
@@ -153,8 +153,15 @@ def test_nothing_in_the_law_steers_q2():
     default's saturated tau_n stays bounded, and neither brings q2 back."""
     # the printed law on the paper's unlimited motor (the MJCF's +-100 N m clamp keeps the state
     # bounded for the 8 s: the command still reaches 6.7e3 N m, measured)
-    printed = short("manipulator", "default", "reference.q2d_disturbance=false", "sim.motor_limit=false",
-                    "controller.tau_n_max=0", "controller.wrap_qn=false", duration=8.0)
+    printed = short(
+        "manipulator",
+        "default",
+        "reference.q2d_disturbance=false",
+        "sim.motor_limit=false",
+        "controller.tau_n_max=0",
+        "controller.wrap_qn=false",
+        duration=8.0,
+    )
     default = short("manipulator", "default", "reference.q2d_disturbance=false", duration=8.0)
     for cfg in (printed, default):
         r = simulate(cfg, keep=True)
@@ -170,8 +177,9 @@ def test_the_long_horizon_switches_leave_the_first_minute_alone():
     """The default's tau_n saturation and wrapped q2 error act only once q2 has left q2d: over
     60 s the run is the printed law's (only the arithmetic of tau_n's formula differs)."""
     a = simulate(get_preset("manipulator"), keep=True)
-    b = simulate(apply_overrides(get_preset("manipulator"),
-                                 ["controller.tau_n_max=0", "controller.wrap_qn=false"]), keep=True)
+    b = simulate(
+        apply_overrides(get_preset("manipulator"), ["controller.tau_n_max=0", "controller.wrap_qn=false"]), keep=True
+    )
     # measured 1.4e-20 rad and 1.3e-14 N m: rounding of the two forms of tau_n
     assert np.abs(a.topics["/state"]["q"] - b.topics["/state"]["q"]).max() < 1e-12
     assert np.abs(a.topics["/control"]["tau"] - b.topics["/control"]["tau"]).max() < 1e-10

@@ -72,8 +72,14 @@ def _world_frames(tf_msg) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 def _qmul(a, b):
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 def _rot(q):
@@ -86,8 +92,7 @@ def _rot(q):
 
 def _prim_pose(p):
     o = p.pose.orientation
-    return (np.array([p.pose.position.x, p.pose.position.y, p.pose.position.z]),
-            np.array([o.w, o.x, o.y, o.z]))
+    return (np.array([p.pose.position.x, p.pose.position.y, p.pose.position.z]), np.array([o.w, o.x, o.y, o.z]))
 
 
 def test_channels_use_foxglove_schemas():
@@ -96,8 +101,7 @@ def test_channels_use_foxglove_schemas():
     s = _stream("manipulator")
     ch = {c[0]: c for c in s.channels()}
     assert set(ch) == {TF_TOPIC, SCENE_TOPIC, REFERENCE_SCENE_TOPIC}
-    assert ch[TF_TOPIC][1:] == ("foxglove.FrameTransforms", "protobuf",
-                                bytes(fm.FrameTransforms.get_schema().data))
+    assert ch[TF_TOPIC][1:] == ("foxglove.FrameTransforms", "protobuf", bytes(fm.FrameTransforms.get_schema().data))
     assert ch[SCENE_TOPIC][1] == ch[REFERENCE_SCENE_TOPIC][1] == "foxglove.SceneUpdate"
     assert set(c[0] for c in _stream("manipulator", ghost=False).channels()) == {TF_TOPIC, SCENE_TOPIC}
 
@@ -116,7 +120,7 @@ def test_geometry_is_drawn_where_mujoco_has_it(plant):
     q = rng.uniform(-2, 2, size=(3, 2)) * [1.0, 0.2 if plant == "vibro-cart" else 1.0]
     q_d = q + rng.normal(scale=0.3, size=q.shape)
     msgs = s.on_chunk(np.array([0.0, 0.5, 1.0]), q, q_d)
-    (topic, times, payloads), = msgs
+    ((topic, times, payloads),) = msgs
     assert topic == TF_TOPIC and times.tolist() == [0, 500_000_000, 1_000_000_000]
     m, d = s.model, mujoco.MjData(s.model)
     for k, payload in enumerate(payloads):
@@ -129,12 +133,12 @@ def test_geometry_is_drawn_where_mujoco_has_it(plant):
             for ent in entities:
                 assert ent.frame_locked and ent.lifetime.seconds == 0 and ent.lifetime.nanos == 0
                 f_pos, f_q = frames[ent.frame_id]
-                geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
-                         for n in dict((kv.key, kv.value) for kv in ent.metadata)["geoms"].split(",")]
-                centres = [f_pos + _rot(f_q) @ _prim_pose(p)[0]
-                           for p in list(ent.cubes) + list(ent.cylinders)]
-                axes = [_rot(_qmul(f_q, _prim_pose(p)[1]))[:, 2]
-                        for p in list(ent.cubes) + list(ent.cylinders)]
+                geoms = [
+                    mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
+                    for n in dict((kv.key, kv.value) for kv in ent.metadata)["geoms"].split(",")
+                ]
+                centres = [f_pos + _rot(f_q) @ _prim_pose(p)[0] for p in list(ent.cubes) + list(ent.cylinders)]
+                axes = [_rot(_qmul(f_q, _prim_pose(p)[1]))[:, 2] for p in list(ent.cubes) + list(ent.cylinders)]
                 for g in geoms:
                     want = d.geom_xpos[g].copy()
                     if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:  # the cube's centre is 0.5 mm below
@@ -202,24 +206,28 @@ def test_frames_follow_the_video_timing_and_any_split_gives_the_same_bytes(plant
         s = _stream(plant)
         times, payloads = [], []
         for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)]):
-            for topic, lt, pl in s.on_chunk(t[a:b], q[a:b], q_d[a:b]):
+            for _topic, lt, pl in s.on_chunk(t[a:b], q[a:b], q_d[a:b]):
                 times += lt.tolist()
                 payloads += pl
         assert times == whole[1].tolist()
         assert payloads == whole[2]
     # one sample per chunk, too
     s = _stream(plant)
-    one = [p for k in range(0, len(t), 1) for _, _, pls in s.on_chunk(t[k:k + 1], q[k:k + 1], q_d[k:k + 1])
-           for p in pls]
+    one = [
+        p
+        for k in range(0, len(t), 1)
+        for _, _, pls in s.on_chunk(t[k : k + 1], q[k : k + 1], q_d[k : k + 1])
+        for p in pls
+    ]
     assert one == whole[2]
 
 
 def test_a_sparse_log_gives_one_frame_per_sample_and_rate_is_configurable():
     t = np.arange(0, 1.0 + 1e-9, 0.05)  # 20 Hz samples
     q = np.zeros((len(t), 2))
-    (_, lt, pl), = _stream("manipulator").on_chunk(t, q, q)
+    ((_, lt, pl),) = _stream("manipulator").on_chunk(t, q, q)
     assert lt.tolist() == np.rint(t * 1e9).astype(np.uint64).tolist()  # no repeats
-    (_, lt, _), = _stream("manipulator", rate_hz=10).on_chunk(t, q, q)
+    ((_, lt, _),) = _stream("manipulator", rate_hz=10).on_chunk(t, q, q)
     assert len(lt) == 11
     with pytest.raises(ConfigError):
         FrameClock(0)
@@ -230,7 +238,7 @@ def test_nonfinite_rows_show_the_last_finite_pose():
     cls = _classes(s)
     t = np.array([0.0, 1 / 60, 2 / 60])
     q = np.array([[0.3, 0.01], [np.nan, np.nan], [np.inf, 0.0]])
-    (_, _, pl), = s.on_chunk(t, q, q)
+    ((_, _, pl),) = s.on_chunk(t, q, q)
     msgs = [cls[TF_TOPIC].FromString(p) for p in pl]
     assert len(msgs) == 3
     for m in msgs[1:]:
@@ -262,7 +270,7 @@ def test_an_mcap_with_the_scene_reads_back_with_its_schemas():
     buf.seek(0)
     reader = make_reader(buf, decoder_factories=[DecoderFactory()])
     counts = {}
-    for schema, channel, message, decoded in reader.iter_decoded_messages():
+    for _schema, channel, message, decoded in reader.iter_decoded_messages():
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         if channel.topic == SCENE_TOPIC:
             assert len(decoded.entities) == 3

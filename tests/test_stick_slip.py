@@ -89,19 +89,30 @@ def _oracle(motion, p, T, *, dynamic=True):
     t, x, v, s = 0.0, 0.0, 0.0, 0.0
     while t < T:
         if s == 0.0:
+
             def ev(tt, yy):
                 return abs(P(tt)) - F(tt)
+
             ev.terminal, ev.direction = True, 1.0
-            sol = solve_ivp(lambda tt, yy: [0.0], (t, T), [0.0], events=ev, max_step=2e-3,
-                            rtol=1e-11, atol=1e-14)
+            sol = solve_ivp(lambda tt, yy: [0.0], (t, T), [0.0], events=ev, max_step=2e-3, rtol=1e-11, atol=1e-14)
             t = float(sol.t[-1])
             s = float(np.sign(P(t))) if sol.status == 1 else 0.0
         else:
+
             def ev(tt, yy):
                 return yy[1]
+
             ev.terminal, ev.direction = True, -s
-            sol = solve_ivp(lambda tt, yy, s=s: [yy[1], (P(tt) - s * F(tt)) / Mt], (t, T), [x, v],
-                            method="DOP853", events=ev, max_step=2e-3, rtol=1e-11, atol=1e-14)
+            sol = solve_ivp(
+                lambda tt, yy, s=s: [yy[1], (P(tt) - s * F(tt)) / Mt],
+                (t, T),
+                [x, v],
+                method="DOP853",
+                events=ev,
+                max_step=2e-3,
+                rtol=1e-11,
+                atol=1e-14,
+            )
             t, x, v = float(sol.t[-1]), float(sol.y[0, -1]), float(sol.y[1, -1])
             if sol.status == 1:
                 v = 0.0
@@ -153,7 +164,7 @@ def test_chunks_carry_the_state_exactly():
         out = [np.empty(b - lo) for _ in range(3)]
         x, v, _ = ss.stick_slip_run(x, v, t[lo:b], P[lo:b], F[lo:b], p.M + p.m, 0.0, *out)
         for k in range(3):
-            parts[k].append(out[k][a - lo:])
+            parts[k].append(out[k][a - lo :])
     for k in range(3):
         np.testing.assert_array_equal(np.concatenate(parts[k]), whole[k])
 

@@ -23,8 +23,7 @@ from umsnn_mj.sim.config import apply_overrides
 from umsnn_mj.sim.metrics import cart_cycle, compute_metrics
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.reference import cart_reference, manipulator_reference, reference_stream
-from umsnn_mj.sim.run import (RunStoppedError, estimate_log_bytes, run_to_dir, simulate_logged,
-                              status_record)
+from umsnn_mj.sim.run import RunStoppedError, estimate_log_bytes, run_to_dir, simulate_logged, status_record
 from umsnn_mj.sim.runner import Simulation, simulate
 
 
@@ -34,20 +33,25 @@ def cfg_of(plant, *extra, preset="default"):
 
 # --- the reference, chunk by chunk -----------------------------------------------------------
 
-@pytest.mark.parametrize("plant,extra", [
-    ("manipulator", ["sim.duration=30"]),
-    ("manipulator", ["sim.duration=5", "params.gravity=printed", "reference.ramp=0",
-                     "reference.q2d_friction=false"]),
-    ("vibro-cart", ["sim.duration=6.6"]),
-    ("vibro-cart", ["sim.duration=2", "reference.x_d_disturbance=true", "params.fv_cart=0.01"]),
-])
+
+@pytest.mark.parametrize(
+    "plant,extra",
+    [
+        ("manipulator", ["sim.duration=30"]),
+        (
+            "manipulator",
+            ["sim.duration=5", "params.gravity=printed", "reference.ramp=0", "reference.q2d_friction=false"],
+        ),
+        ("vibro-cart", ["sim.duration=6.6"]),
+        ("vibro-cart", ["sim.duration=2", "reference.x_d_disturbance=true", "params.fv_cart=0.01"]),
+    ],
+)
 def test_reference_stream_is_the_whole_run_bit_for_bit(plant, extra):
     cfg = cfg_of(plant, *extra)
     dt = cfg.sim.control_period
     n = int(round(cfg.sim.duration / dt))
     t = np.arange(n + 1) * dt  # the grid the whole-run functions were called on
-    whole = (manipulator_reference if plant == "manipulator" else cart_reference)(
-        t, cfg.q0, cfg.reference, cfg.params)
+    whole = (manipulator_reference if plant == "manipulator" else cart_reference)(t, cfg.q0, cfg.reference, cfg.params)
     want = np.column_stack((whole.q_d, whole.qdot_d, whole.qddot_d))[:n]
     stream, rng, parts, k = reference_stream(cfg), np.random.default_rng(1), [], 0
     while k < n:  # chunks of random sizes, some of one row
@@ -68,6 +72,7 @@ def test_reference_sample_serves_rows_in_order():
 
 # --- the loop: chunking changes nothing; online metrics are the offline ones --------------------
 
+
 @pytest.mark.parametrize("fast", [True, False])
 def test_chunk_boundaries_change_nothing(monkeypatch, fast):
     cfg = cfg_of("manipulator", "sim.duration=0.8")
@@ -80,15 +85,29 @@ def test_chunk_boundaries_change_nothing(monkeypatch, fast):
     assert a.metrics == b.metrics
 
 
-@pytest.mark.parametrize("plant,preset", [("manipulator", "default"), ("manipulator", "paper-literal"),
-                                          ("vibro-cart", "default"), ("vibro-cart", "paper-literal")])
+@pytest.mark.parametrize(
+    "plant,preset",
+    [
+        ("manipulator", "default"),
+        ("manipulator", "paper-literal"),
+        ("vibro-cart", "default"),
+        ("vibro-cart", "paper-literal"),
+    ],
+)
 def test_online_metrics_equal_offline(plant, preset):
     cfg = get_preset(plant, preset)
     r = simulate(cfg, keep=True)
     s = cfg.sim
-    off = compute_metrics(r.topics, plant=plant, settle_time=s.settle_time, band=s.band,
-                          diverged=r.diverged, t_diverged=r.t_diverged, tau_alarm=s.tau_alarm,
-                          cycle=cart_cycle(cfg.reference) if plant == "vibro-cart" else None)
+    off = compute_metrics(
+        r.topics,
+        plant=plant,
+        settle_time=s.settle_time,
+        band=s.band,
+        diverged=r.diverged,
+        t_diverged=r.t_diverged,
+        tau_alarm=s.tau_alarm,
+        cycle=cart_cycle(cfg.reference) if plant == "vibro-cart" else None,
+    )
     on = {k: v for k, v in r.metrics.items() if k != "reason"}
     assert on.keys() == off.keys()
     for k, v in off.items():
@@ -107,6 +126,7 @@ def test_memory_of_a_run_does_not_grow_with_duration():
 
 
 # --- the log: its rate, exact samples, same bytes ------------------------------------------------
+
 
 @pytest.mark.parametrize("plant,stride", [("manipulator", 1), ("vibro-cart", 50)])
 def test_default_log_rate_is_1khz_of_exact_samples(tmp_path, plant, stride):
@@ -145,9 +165,11 @@ def test_log_rate_is_validated():
 
 # --- every stop leaves a valid log ----------------------------------------------------------------
 
+
 def _cli(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "umsnn_mj.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "umsnn_mj.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
+    )
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
@@ -155,8 +177,7 @@ def test_signal_stops_cleanly_with_valid_log(tmp_path, sig, code):
     out = tmp_path / "run"
     # 100 Hz: the first MCAP chunk (1 MB of messages, ~24 s simulated) reaches the file early,
     # which tells the test the run is under way, however loaded the machine is
-    p = _cli("run", "manipulator", "--duration", "2000", "--log-rate", "100", "--no-progress",
-             "--out", str(out))
+    p = _cli("run", "manipulator", "--duration", "2000", "--log-rate", "100", "--no-progress", "--out", str(out))
     partial = tmp_path / "run.partial" / "log.mcap.partial"
     deadline = time.time() + 60
     while time.time() < deadline and not (partial.exists() and partial.stat().st_size > 200_000):
@@ -192,7 +213,7 @@ def test_a_long_run_stopped_keeps_every_simulated_second(tmp_path):
 
     def watch():  # the progress bar on stderr says when the first chunks are done
         buf = ""
-        while (ch := p.stderr.read(1)):
+        while ch := p.stderr.read(1):
             buf += ch
             if re.search(r"\b[2-9]\d\.\dk/|\b\d{3}k/", buf):
                 seen.set()
@@ -269,6 +290,7 @@ def test_status_record_is_json():
 
 # --- resources are input too ----------------------------------------------------------------------
 
+
 def test_output_that_cannot_be_created_is_one_line(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -282,8 +304,7 @@ def test_output_that_cannot_be_created_is_one_line(tmp_path, capsys):
 def test_a_log_larger_than_the_disk_is_refused_with_the_estimate(tmp_path, capsys):
     need, n = estimate_log_bytes(cfg_of("manipulator", "sim.duration=1e7"))
     assert n == 10**10 and need > 1e12  # bytes: terabytes at 1 kHz
-    assert main(["run", "manipulator", "--duration", "1e7", "--out", str(tmp_path / "big"),
-                 "--no-progress"]) == 2
+    assert main(["run", "manipulator", "--duration", "1e7", "--out", str(tmp_path / "big"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs up to" in err[0] and "TB" in err[0] and "--log-rate" in err[0]
     assert list(tmp_path.iterdir()) == []
@@ -297,8 +318,18 @@ def test_file_size_limit_stops_cleanly_with_data_so_far(tmp_path):
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
     out = tmp_path / "run"
-    p = _cli("run", "manipulator", "--duration", "60", "--log-rate", "full", "--no-progress",
-             "--out", str(out), preexec_fn=set_limit)
+    p = _cli(
+        "run",
+        "manipulator",
+        "--duration",
+        "60",
+        "--log-rate",
+        "full",
+        "--no-progress",
+        "--out",
+        str(out),
+        preexec_fn=set_limit,
+    )
     _, err = p.communicate(timeout=120)
     assert p.returncode == 1, err
     lines = err.strip().splitlines()
@@ -315,8 +346,9 @@ def test_file_size_limit_stops_cleanly_with_data_so_far(tmp_path):
 def _tmpfs(path, size: str) -> bool:
     path.mkdir()
     try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                           capture_output=True, timeout=10)
+        r = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True, timeout=10
+        )
     except (OSError, subprocess.TimeoutExpired):
         return False
     return r.returncode == 0
@@ -329,14 +361,31 @@ def test_full_disk_stops_cleanly_with_data_so_far(tmp_path):
         pytest.skip("cannot mount a tmpfs here (needs root / CAP_SYS_ADMIN)")
     try:
         # first, on this small disk, a log that cannot fit is refused before it starts
-        big = subprocess.run([sys.executable, "-m", "umsnn_mj.cli", "run", "manipulator", "--duration",
-                              "600", "--log-rate", "full", "--no-progress", "--out", str(disk / "big")],
-                             capture_output=True, text=True, timeout=60)
+        big = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "umsnn_mj.cli",
+                "run",
+                "manipulator",
+                "--duration",
+                "600",
+                "--log-rate",
+                "full",
+                "--no-progress",
+                "--out",
+                str(disk / "big"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert big.returncode == 2 and "needs up to" in big.stderr and "free" in big.stderr
         assert list(disk.iterdir()) == []
         # 40 s at full rate: up to 27 MB estimated (about 17 MB written), so it may start
-        p = _cli("run", "manipulator", "--duration", "40", "--log-rate", "full", "--no-progress",
-                 "--out", str(disk / "run"))
+        p = _cli(
+            "run", "manipulator", "--duration", "40", "--log-rate", "full", "--no-progress", "--out", str(disk / "run")
+        )
         partial = disk / "run.partial" / "log.mcap.partial"
         deadline = time.time() + 30
         while time.time() < deadline and not (partial.exists() and partial.stat().st_size > 2e6):
@@ -371,15 +420,19 @@ def test_online_metrics_equal_offline_on_any_split(n):
     tau = rng.normal(size=n)
     tau[rng.random(n) < 1e-3] = np.nan
     chi, hat = rng.normal(size=n), rng.normal(size=n)
-    topics = {"/state": {"t": t, "q": q}, "/errors": {"q_tilde": e}, "/control": {"tau": tau},
-              "/nn": {"chi": chi, "chi_hat": hat}}
+    topics = {
+        "/state": {"t": t, "q": q},
+        "/errors": {"q_tilde": e},
+        "/control": {"tau": tau},
+        "/nn": {"chi": chi, "chi_hat": hat},
+    }
     kw = dict(plant="vibro-cart", settle_time=1.0, band=0.05)
     off = compute_metrics(topics, **kw, tau_alarm=2.5, cycle=6.6)
     om = OnlineMetrics(dt=dt, **kw, tau_alarm=2.5, cycle=6.6)
     k = 0
     while k < n:
         m = min(n - k, int(rng.integers(1, 200_000)))
-        om.update(k, t[k:k + m], q[k:k + m], e[k:k + m], tau[k:k + m], chi[k:k + m], hat[k:k + m])
+        om.update(k, t[k : k + m], q[k : k + m], e[k : k + m], tau[k : k + m], chi[k : k + m], hat[k : k + m])
         k += m
     on = om.result()
     assert on.keys() == off.keys()

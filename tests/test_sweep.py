@@ -60,8 +60,14 @@ def test_gain_grid_rows(local):
     assert list(rows[0])[:4] == ["index", "variant", "controller.beta_m", "controller.rho"]
     assert list(rows[0])[-1] == "wall_time_s" and "key" in rows[0] and "diverged" in rows[0]
     # expansion order: the first grid key outermost
-    assert [(float(r["controller.beta_m"]), float(r["controller.rho"])) for r in rows[:6]] == \
-        [(2.0, 0.05), (2.0, 0.1), (2.0, 0.5), (2.0, 1.0), (2.0, 5.0), (5.0, 0.05)]
+    assert [(float(r["controller.beta_m"]), float(r["controller.rho"])) for r in rows[:6]] == [
+        (2.0, 0.05),
+        (2.0, 0.1),
+        (2.0, 0.5),
+        (2.0, 1.0),
+        (2.0, 5.0),
+        (5.0, 0.05),
+    ]
     assert len({r["key"] for r in rows}) == 30
     for r in rows:
         assert r["diverged"] == "False" and np.isfinite(float(r["rms_q2"]))
@@ -74,8 +80,7 @@ def test_gain_grid_rows(local):
 def test_monte_carlo_draws(local):
     spec, results, _ = local["monte_carlo.toml"]
     rows = _rows(results)
-    assert len(rows) == 2 * MC_N and [r["variant"] for r in rows] == ["paper"] * MC_N + \
-        ["computed-torque"] * MC_N
+    assert len(rows) == 2 * MC_N and [r["variant"] for r in rows] == ["paper"] * MC_N + ["computed-torque"] * MC_N
     fields = ("m1", "m2", "lc1", "lc2", "I1", "I2", "c1", "c2")
     for r in rows:
         for f in fields:
@@ -115,8 +120,10 @@ def test_rerun_skips_finished_rows(local):
 
 
 def test_unfinished_or_corrupt_row_is_rerun(tmp_path):
-    spec = parse_spec({"plant": "manipulator", "duration": 0.2, "out": str(tmp_path),
-                       "grid": {"controller.K1": [1.0, 2.0, 3.0]}}, source="t")
+    spec = parse_spec(
+        {"plant": "manipulator", "duration": 0.2, "out": str(tmp_path), "grid": {"controller.K1": [1.0, 2.0, 3.0]}},
+        source="t",
+    )
     run_sweep(spec, workers=1, progress=False)
     keys = [j.key for j in expand(spec)]
     (tmp_path / "rows" / f"{keys[0]}.json").write_text('{"key": "')  # a torn write
@@ -129,9 +136,15 @@ def test_unfinished_or_corrupt_row_is_rerun(tmp_path):
 
 
 def test_identical_configs_run_once_and_fill_every_row(tmp_path):
-    spec = parse_spec({"plant": "manipulator", "duration": 0.2, "out": str(tmp_path),
-                       "variants": [{"name": "paper"}, {"name": "same", "controller": {"K1": 2.0}},
-                                    {"name": "pd", "law": "pd"}]}, source="t")
+    spec = parse_spec(
+        {
+            "plant": "manipulator",
+            "duration": 0.2,
+            "out": str(tmp_path),
+            "variants": [{"name": "paper"}, {"name": "same", "controller": {"K1": 2.0}}, {"name": "pd", "law": "pd"}],
+        },
+        source="t",
+    )
     stats: dict = {}
     rows = _rows(run_sweep(spec, workers=1, progress=False, stats=stats))
     assert stats["ran"] == 2 and [r["variant"] for r in rows] == ["paper", "same", "pd"]
@@ -152,10 +165,15 @@ def test_kill_midway_then_rerun_completes_once(tmp_path):
     script = tmp_path / "sweep_job.py"
     script.write_text(textwrap.dedent(KILL_SCRIPT))
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [
-        str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH")]))}
-    p = subprocess.Popen([sys.executable, str(script), str(EXAMPLES / "gain_grid.toml"), str(out)],
-                         env=env, start_new_session=True)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(
+            filter(None, [str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH")])
+        ),
+    }
+    p = subprocess.Popen(
+        [sys.executable, str(script), str(EXAMPLES / "gain_grid.toml"), str(out)], env=env, start_new_session=True
+    )
     rows_dir = out / "rows"
     t0 = time.monotonic()
     n_at_kill = 0
@@ -192,36 +210,41 @@ duration = 0.2
 """
 
 
-@pytest.mark.parametrize("text, field", [
-    (BASE + "grdi = [3]\n", "grdi"),  # inside [grid]: not a config key
-    ('plant = "manipulator"\ncolour = "red"\n', "colour"),
-    ('plant = "manipulator"\nduration = "long"\n', "duration"),
-    ('plant = "manipulator"\n[grid]\n"controller.K1" = 3\n', "grid.controller.K1"),
-    ('plant = "manipulator"\n[grid]\n"controller.K1" = []\n', "grid.controller.K1"),
-    ('plant = "manipulator"\n[grid]\n"controller.K1" = [1.0, -1.0]\n', "grid.controller.K1[1]"),
-    ('plant = "manipulator"\n[grid]\n"controller.K1" = [1.0, "big"]\n', "grid.controller.K1[1]"),
-    ('plant = "manipulator"\n[grid]\ncontroller.K9 = [1.0]\n', "controller.K9"),
-    ('plant = "manipulator"\n[random]\nn = 2\n"controller.K1" = { low = 4.0, high = 1.0 }\n',
-     "random.controller.K1"),
-    ('plant = "manipulator"\n[random]\nn = 2\n"controller.K1" = { lo = 1.0, high = 4.0 }\n',
-     "random.controller.K1.lo"),
-    ('plant = "manipulator"\n[random]\nn = 0\n"controller.K1" = { low = 1.0, high = 4.0 }\n',
-     "random.n"),
-    ('plant = "manipulator"\n[monte_carlo]\nn = "ten"\nm1 = { pct = 20 }\n', "monte_carlo.n"),
-    ('plant = "manipulator"\n[monte_carlo]\nn = 3\nmass = { pct = 20 }\n', "monte_carlo.mass"),
-    ('plant = "manipulator"\n[monte_carlo]\nn = 3\nm1 = { pct = 150 }\n', "monte_carlo.m1.pct"),
-    ('plant = "manipulator"\n[monte_carlo]\nn = 3\nm1 = { choices = [] }\n', "monte_carlo.m1.choices"),
-    ('plant = "manipulator"\n[monte_carlo]\nn = 40\nm1 = { sigma = 90 }\n', "model_error_pct.m1"),
-    ('plant = "manipulator"\nmetrics = ["rms_q7"]\n', "metrics[0]"),
-    ('plant = "manipulator"\nlogs = "yes"\n', "logs"),
-    ('plant = "manipulator"\n[[variants]]\nname = "x"\nlaw = "lqr"\n', "variants.x.law"),
-    ('plant = "manipulator"\n[[variants]]\nlaw = "pd"\n', "variants[0].name"),
-    ('plant = "manipulator"\n[grid]\nlaw = ["pd"]\n[[variants]]\nname = "x"\nlaw = "pd"\n',
-     "variants.x.law"),
-    ('plant = "robot"\n', "plant"),
-    ('plant = "manipulator"\npreset = "fast"\n', "preset"),
-    ('plant = "manipulator"\n[grid\n', "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        (BASE + "grdi = [3]\n", "grdi"),  # inside [grid]: not a config key
+        ('plant = "manipulator"\ncolour = "red"\n', "colour"),
+        ('plant = "manipulator"\nduration = "long"\n', "duration"),
+        ('plant = "manipulator"\n[grid]\n"controller.K1" = 3\n', "grid.controller.K1"),
+        ('plant = "manipulator"\n[grid]\n"controller.K1" = []\n', "grid.controller.K1"),
+        ('plant = "manipulator"\n[grid]\n"controller.K1" = [1.0, -1.0]\n', "grid.controller.K1[1]"),
+        ('plant = "manipulator"\n[grid]\n"controller.K1" = [1.0, "big"]\n', "grid.controller.K1[1]"),
+        ('plant = "manipulator"\n[grid]\ncontroller.K9 = [1.0]\n', "controller.K9"),
+        (
+            'plant = "manipulator"\n[random]\nn = 2\n"controller.K1" = { low = 4.0, high = 1.0 }\n',
+            "random.controller.K1",
+        ),
+        (
+            'plant = "manipulator"\n[random]\nn = 2\n"controller.K1" = { lo = 1.0, high = 4.0 }\n',
+            "random.controller.K1.lo",
+        ),
+        ('plant = "manipulator"\n[random]\nn = 0\n"controller.K1" = { low = 1.0, high = 4.0 }\n', "random.n"),
+        ('plant = "manipulator"\n[monte_carlo]\nn = "ten"\nm1 = { pct = 20 }\n', "monte_carlo.n"),
+        ('plant = "manipulator"\n[monte_carlo]\nn = 3\nmass = { pct = 20 }\n', "monte_carlo.mass"),
+        ('plant = "manipulator"\n[monte_carlo]\nn = 3\nm1 = { pct = 150 }\n', "monte_carlo.m1.pct"),
+        ('plant = "manipulator"\n[monte_carlo]\nn = 3\nm1 = { choices = [] }\n', "monte_carlo.m1.choices"),
+        ('plant = "manipulator"\n[monte_carlo]\nn = 40\nm1 = { sigma = 90 }\n', "model_error_pct.m1"),
+        ('plant = "manipulator"\nmetrics = ["rms_q7"]\n', "metrics[0]"),
+        ('plant = "manipulator"\nlogs = "yes"\n', "logs"),
+        ('plant = "manipulator"\n[[variants]]\nname = "x"\nlaw = "lqr"\n', "variants.x.law"),
+        ('plant = "manipulator"\n[[variants]]\nlaw = "pd"\n', "variants[0].name"),
+        ('plant = "manipulator"\n[grid]\nlaw = ["pd"]\n[[variants]]\nname = "x"\nlaw = "pd"\n', "variants.x.law"),
+        ('plant = "robot"\n', "plant"),
+        ('plant = "manipulator"\npreset = "fast"\n', "preset"),
+        ('plant = "manipulator"\n[grid\n', "not valid TOML"),
+    ],
+)
 def test_malformed_spec_rejected_before_any_rollout(tmp_path, text, field):
     path = tmp_path / "bad.toml"
     path.write_text(f'out = "{tmp_path / "out"}"\n' + text)
@@ -233,17 +256,27 @@ def test_malformed_spec_rejected_before_any_rollout(tmp_path, text, field):
 
 
 def test_random_draws_and_variants():
-    spec = parse_spec({"plant": "manipulator", "duration": 0.2,
-                       "random": {"n": 6, "seed": 4,
-                                  "controller.K1": {"low": 1.0, "high": 4.0},
-                                  "controller.Gamma": {"low": 0.5, "high": 16.0, "log": True},
-                                  "controller.n_nodes": {"low": 5, "high": 7},
-                                  "controller.sign": {"choices": ["sgn", "tanh"]},
-                                  "controller": {"eta0": {"mean": 0.5, "sigma": 0.1}}},
-                       "variants": [{"name": "paper"},
-                                    {"name": "t1", "preset": "theorem1"},
-                                    {"name": "no-xi", "controller": {"use_xi": False}}]},
-                      source="t")
+    spec = parse_spec(
+        {
+            "plant": "manipulator",
+            "duration": 0.2,
+            "random": {
+                "n": 6,
+                "seed": 4,
+                "controller.K1": {"low": 1.0, "high": 4.0},
+                "controller.Gamma": {"low": 0.5, "high": 16.0, "log": True},
+                "controller.n_nodes": {"low": 5, "high": 7},
+                "controller.sign": {"choices": ["sgn", "tanh"]},
+                "controller": {"eta0": {"mean": 0.5, "sigma": 0.1}},
+            },
+            "variants": [
+                {"name": "paper"},
+                {"name": "t1", "preset": "theorem1"},
+                {"name": "no-xi", "controller": {"use_xi": False}},
+            ],
+        },
+        source="t",
+    )
     jobs = expand(spec)
     assert len(jobs) == 18 and [j.variant for j in jobs[::6]] == ["paper", "t1", "no-xi"]
     for j in jobs:
@@ -254,8 +287,7 @@ def test_random_draws_and_variants():
     assert jobs[6].config.controller.theorem == 1 and jobs[0].config.controller.theorem == 2
     assert jobs[12].config.controller.use_xi is False
     # the same draws for every variant, and the same spec gives the same keys
-    assert [j.params["controller.K1"] for j in jobs[:6]] == [j.params["controller.K1"]
-                                                             for j in jobs[6:12]]
+    assert [j.params["controller.K1"] for j in jobs[:6]] == [j.params["controller.K1"] for j in jobs[6:12]]
     assert [j.key for j in expand(parse_spec(spec.raw, source="t"))] == [j.key for j in jobs]
 
 
@@ -266,8 +298,11 @@ def test_schema_example_in_docstring_parses():
     block = doc.split("::\n", 1)[1].split("\nMetrics", 1)[0]
     full = spec_mod._parse(tomllib.loads(textwrap.dedent(block)), "docstring", "doc")
     assert spec_mod.n_rollouts(full) == 4 * 9 * 16 * 32
-    spec = parse_spec(textwrap.dedent(block), source="docstring",  # fewer draws: quicker
-                      changes={"random.n": 2, "monte_carlo.n": 3})
+    spec = parse_spec(
+        textwrap.dedent(block),
+        source="docstring",  # fewer draws: quicker
+        changes={"random.n": 2, "monte_carlo.n": 3},
+    )
     assert len(expand(spec)) == 4 * 9 * 2 * 3
     mc = expand(spec)[0].params
     assert 0 <= mc["model_error_pct.c1"] <= 50 and isinstance(mc["model_error_pct.c1"], float)
@@ -292,10 +327,11 @@ def test_summarize_writes_figures_and_table(local, capsys):
 
 def test_cli_functions(tmp_path, capsys):
     spec = tmp_path / "s.toml"
-    spec.write_text(f'plant = "manipulator"\nduration = 0.2\nout = "{tmp_path / "o"}"\nlogs = true\n'
-                    '[[variants]]\nname = "paper"\n[[variants]]\nname = "pd"\nlaw = "pd"\n')
-    assert sweep_cli(spec, backend="local", address=None, workers=2, plot=True, out=None,
-                     progress=False) == 0
+    spec.write_text(
+        f'plant = "manipulator"\nduration = 0.2\nout = "{tmp_path / "o"}"\nlogs = true\n'
+        '[[variants]]\nname = "paper"\n[[variants]]\nname = "pd"\nlaw = "pd"\n'
+    )
+    assert sweep_cli(spec, backend="local", address=None, workers=2, plot=True, out=None, progress=False) == 0
     text = capsys.readouterr().out
     assert "2 rows" in text and "summary.md" in text
     from umsnn_mj.log import read_log

@@ -26,8 +26,9 @@ def cli(args, cwd, timeout=600):
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     if os.environ.get("PYTHONPATH"):
         env["PYTHONPATH"] = os.environ["PYTHONPATH"]
-    return subprocess.run([sys.executable, "-m", "umsnn_mj.cli", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "umsnn_mj.cli", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+    )
 
 
 class MyPD(umsnn_mj.Controller):
@@ -80,13 +81,16 @@ def test_builtin_law_parameters_are_law_keys_too():
     assert cfg.controller.K1 == 3.0
 
 
-@pytest.mark.parametrize("spec,needle", [
-    ("nope", "unknown law 'nope': allowed adaptive-nn, pd, computed-torque"),
-    ("no_such_file.py:X", "no such file"),
-    (f"{EXAMPLE}:Nope", "Controller subclasses there: SlidingMode"),
-    ("numpy:ndarray", "not a subclass of umsnn_mj.Controller"),
-    ("no_such_module_xyz:Law", "cannot import no_such_module_xyz"),
-])
+@pytest.mark.parametrize(
+    "spec,needle",
+    [
+        ("nope", "unknown law 'nope': allowed adaptive-nn, pd, computed-torque"),
+        ("no_such_file.py:X", "no such file"),
+        (f"{EXAMPLE}:Nope", "Controller subclasses there: SlidingMode"),
+        ("numpy:ndarray", "not a subclass of umsnn_mj.Controller"),
+        ("no_such_module_xyz:Law", "cannot import no_such_module_xyz"),
+    ],
+)
 def test_misspelt_laws_get_one_line(spec, needle):
     with pytest.raises(ConfigError, match=re.escape(needle)):
         resolve_law(spec)
@@ -182,10 +186,12 @@ def test_user_mjcf_is_simulated_as_written(tmp_path, capsys):
     """--mjcf: a heavier link 2 and elbow damping change the trajectory; params reach the
     model only with mjcf_params, and then one warning line names each value replaced."""
     src = (ROOT / "models" / "manipulator.xml").read_text()
-    heavy = src.replace('<joint name="elbow" type="hinge" axis="0 0 1" damping="0"',
-                        '<joint name="elbow" type="hinge" axis="0 0 1" damping="0.05"')
+    heavy = src.replace(
+        '<joint name="elbow" type="hinge" axis="0 0 1" damping="0"',
+        '<joint name="elbow" type="hinge" axis="0 0 1" damping="0.05"',
+    )
     i = heavy.rindex('mass="2"')
-    heavy = heavy[:i] + 'mass="2.2"' + heavy[i + len('mass="2"'):]
+    heavy = heavy[:i] + 'mass="2.2"' + heavy[i + len('mass="2"') :]
     assert heavy != src
     path = tmp_path / "my_arm.xml"
     path.write_text(heavy)
@@ -218,9 +224,16 @@ def test_environment_applies_the_perturbation_channels():
     from umsnn_mj import envs
     from umsnn_mj.sim.runner import simulate
 
-    over = {"sim": {"duration": 0.2}, "perturb": {"q_noise": (1e-3, 1e-3), "tau_delay": 3,
-                                                   "tau_lag": 0.01, "push": (2.0, 0.0),
-                                                   "push_interval": 0.05}}
+    over = {
+        "sim": {"duration": 0.2},
+        "perturb": {
+            "q_noise": (1e-3, 1e-3),
+            "tau_delay": 3,
+            "tau_lag": 0.01,
+            "push": (2.0, 0.0),
+            "push_interval": 0.05,
+        },
+    }
     env = envs.load("manipulator", **over)
     policy = envs.ControllerPolicy(env.task.cfg)
     ts = env.reset()
@@ -252,8 +265,24 @@ def test_example_law_through_every_command_from_outside_the_checkout(tmp_path):
     (work / "laws").mkdir(parents=True)
     shutil.copy(EXAMPLE, work / "laws" / "smc.py")
     law = "laws/smc.py:SlidingMode"
-    r = cli(["run", "manipulator", "--law", law, "--set", "law.k=30", "--duration", "2",
-             "--out", "r1", "--no-progress", "--log-rate", "100"], work)
+    r = cli(
+        [
+            "run",
+            "manipulator",
+            "--law",
+            law,
+            "--set",
+            "law.k=30",
+            "--duration",
+            "2",
+            "--out",
+            "r1",
+            "--no-progress",
+            "--log-rate",
+            "100",
+        ],
+        work,
+    )
     assert r.returncode == 0, r.stderr
     cfg = json.loads((work / "r1" / "config.json").read_text())
     assert cfg["law"] == str(work / "laws" / "smc.py") + ":SlidingMode" and cfg["law_params"] == {"k": 30.0}
@@ -263,20 +292,52 @@ def test_example_law_through_every_command_from_outside_the_checkout(tmp_path):
     from umsnn_mj.viz import gl
 
     if gl.backend_available() is not None:
-        r = cli(["render", "r1/log.mcap", "-o", "v.mp4", "--fps", "10", "--width", "160",
-                 "--height", "120", "--no-progress"], work)
+        r = cli(
+            [
+                "render",
+                "r1/log.mcap",
+                "-o",
+                "v.mp4",
+                "--fps",
+                "10",
+                "--width",
+                "160",
+                "--height",
+                "120",
+                "--no-progress",
+            ],
+            work,
+        )
         assert r.returncode == 0, r.stderr
         assert (work / "v.mp4").stat().st_size > 0
     (work / "spec.toml").write_text(
         'name = "smc"\nplant = "manipulator"\nduration = 0.5\nmetrics = ["rms_q1", "tau_max"]\n'
         'out = "sweep"\n[[variants]]\nname = "paper"\n[[variants]]\nname = "smc"\n'
-        f'law = "{law}"\n"law.k" = 40\n')
+        f'law = "{law}"\n"law.k" = 40\n'
+    )
     r = cli(["sweep", "spec.toml", "--workers", "2", "--no-progress"], work)
     assert r.returncode == 0, r.stderr
     rows = (work / "sweep" / "results.csv").read_text().splitlines()
     assert len(rows) == 3 and ",40.0," in rows[2]
-    r = cli(["robustness", "manipulator", "--quick", "--laws", f"pd,{law}", "--duration", "0.5",
-             "--seeds", "1", "--out", "card", "--no-progress", "--workers", "2"], work)
+    r = cli(
+        [
+            "robustness",
+            "manipulator",
+            "--quick",
+            "--laws",
+            f"pd,{law}",
+            "--duration",
+            "0.5",
+            "--seeds",
+            "1",
+            "--out",
+            "card",
+            "--no-progress",
+            "--workers",
+            "2",
+        ],
+        work,
+    )
     assert r.returncode == 0, r.stderr
     card = json.loads((work / "card" / "scorecard.json").read_text())
     assert list(card["laws"]) == ["pd", "sliding-mode"]
@@ -297,9 +358,14 @@ def test_leaderboard_ranks_scorecards_and_owns_its_folder(tmp_path):
     for name, laws in (("a", {"paper": 0.5, "pd": 0.9}), ("b", {"mine": 0.7})):
         d = tmp_path / "robustness" / name
         d.mkdir(parents=True)
-        card = {"plant": "manipulator", "seeds": 2, "rollouts": 10, "quick": True,
-                "families": {"noise": {}}, "laws": {k: {"overall": v, "families": {"noise": v}}
-                                                     for k, v in laws.items()}}
+        card = {
+            "plant": "manipulator",
+            "seeds": 2,
+            "rollouts": 10,
+            "quick": True,
+            "families": {"noise": {}},
+            "laws": {k: {"overall": v, "families": {"noise": v}} for k, v in laws.items()},
+        }
         (d / "scorecard.json").write_text(json.dumps(card))
     out = tmp_path / "board"
     written = leaderboard([tmp_path / "robustness"], out=out)

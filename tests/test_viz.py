@@ -16,8 +16,8 @@ from umsnn_mj.errors import ConfigError, LogError, UmsnnError
 from umsnn_mj.viz import gl
 from umsnn_mj.viz.figures import plot_logs
 from umsnn_mj.viz.video import (
-    LogScene,
     START_RGBA,
+    LogScene,
     frame_count,
     render_frames,
     render_log,
@@ -28,7 +28,8 @@ from umsnn_mj.viz.video import (
 BACKEND = gl.backend_available()
 needs_gl = pytest.mark.skipif(
     BACKEND is None,
-    reason=f"no working headless OpenGL (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): {gl.INSTALL_HINT}")
+    reason=f"no working headless OpenGL (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): {gl.INSTALL_HINT}",
+)
 
 SMALL = dict(fps=15, width=160, height=120, progress=False)
 
@@ -47,6 +48,7 @@ def _differ(a: np.ndarray, b: np.ndarray, level: int = 40) -> np.ndarray:
 
 # --- timing (no GL) --------------------------------------------------------------------
 
+
 def test_frame_count_is_floor_duration_times_fps_plus_one():
     assert frame_count(2.0, 15) == 31
     assert frame_count(1.9999999999, 15) == 31  # a float short of 2 s still gives the end frame
@@ -62,6 +64,7 @@ def test_sample_indices_take_last_sample_at_or_before():
 
 
 # --- GL backend choice (no GL needed) ----------------------------------------------------
+
 
 def test_select_backend_respects_existing_env(monkeypatch):
     monkeypatch.setattr(gl, "_chosen", None)
@@ -86,6 +89,7 @@ def test_no_backend_is_one_line_naming_what_to_install(monkeypatch):
 
 # --- video ---------------------------------------------------------------------------------
 
+
 @needs_gl
 def test_manipulator_mp4_decodes_to_expected_frames_not_blank(tmp_path):
     log = synthetic_log("manipulator", duration=2.0)
@@ -104,8 +108,7 @@ def test_manipulator_mp4_decodes_to_expected_frames_not_blank(tmp_path):
 @needs_gl
 def test_ghost_differs_from_plant_when_tracking_error_is_large(tmp_path):
     big = synthetic_log("manipulator", duration=2.0, offset=[1.48, -0.6], decay=100.0)
-    same = synthetic_log("manipulator", duration=2.0, offset=[1.48, -0.6], decay=100.0,
-                         ghost_equals_plant=True)
+    same = synthetic_log("manipulator", duration=2.0, offset=[1.48, -0.6], decay=100.0, ghost_equals_plant=True)
     assert np.array_equal(big["/state"]["q"], same["/state"]["q"])
     kw = dict(SMALL, overlay=False)  # overlay text differs (error values): keep it out
     a = _decode(render_log(big, tmp_path / "big.mp4", **kw)["path"])
@@ -163,8 +166,7 @@ def test_cart_video_with_follow_camera(tmp_path):
     # keeps the cart near its place on screen; the fixed side camera sees it move 0.6 m
     kw = dict(fps=15, width=160, height=120, overlay=False, ghost=False)
     follow = [_cart_column(f) for k, f in enumerate(render_frames(log, **kw)) if k in (0, 30)]
-    side = [_cart_column(f) for k, f in enumerate(render_frames(log, camera="side", **kw))
-            if k in (0, 30)]
+    side = [_cart_column(f) for k, f in enumerate(render_frames(log, camera="side", **kw)) if k in (0, 30)]
     assert side[1] - side[0] > 30.0
     assert abs(follow[1] - follow[0]) < 0.2 * (side[1] - side[0])
 
@@ -207,12 +209,12 @@ def test_bad_video_arguments():
 @needs_gl
 def test_unknown_camera_names_the_allowed_ones(tmp_path):
     with pytest.raises(ConfigError, match="top"):
-        render_log(synthetic_log("manipulator", duration=0.5), tmp_path / "x.mp4",
-                   camera="nope", **SMALL)
+        render_log(synthetic_log("manipulator", duration=0.5), tmp_path / "x.mp4", camera="nope", **SMALL)
     assert not list(tmp_path.iterdir())
 
 
 # --- figures ---------------------------------------------------------------------------
+
 
 def _png_ok(path) -> bool:
     import imageio.v2 as imageio
@@ -221,12 +223,13 @@ def _png_ok(path) -> bool:
     return im.ndim == 3 and im.std() > 5.0
 
 
-@pytest.mark.parametrize("plant, stems", [
-    ("manipulator", ["fig03_tracking", "fig04_tracking_error", "fig05_torque", "fig06_chi",
-                     "fig07_nn_error"]),
-    ("vibro-cart", ["fig09_tracking", "fig10_tracking_error", "fig11_cart_position",
-                    "fig12_torque"]),
-])
+@pytest.mark.parametrize(
+    "plant, stems",
+    [
+        ("manipulator", ["fig03_tracking", "fig04_tracking_error", "fig05_torque", "fig06_chi", "fig07_nn_error"]),
+        ("vibro-cart", ["fig09_tracking", "fig10_tracking_error", "fig11_cart_position", "fig12_torque"]),
+    ],
+)
 def test_figures_for_each_plant(tmp_path, plant, stems):
     log = synthetic_log(plant, duration=3.0, preset="default")
     paths = plot_logs([log], tmp_path, formats=("png", "pdf"))
@@ -271,6 +274,7 @@ def test_mixing_plants_raises_one_line(tmp_path):
 
 # --- through a real MCAP file ----------------------------------------------------------------
 
+
 def _write_mcap(path, log):
     writer_mod = pytest.importorskip("umsnn_mj.log")
     if not hasattr(writer_mod, "LogWriter") or not hasattr(writer_mod, "read_log"):
@@ -281,8 +285,7 @@ def _write_mcap(path, log):
     data = {topic: {k: v for k, v in fields.items() if k != "t"} for topic, fields in log.topics.items()}
     n_alpha = data["/adaptation"]["alpha_hat"].shape[1]
     xml = model_path("manipulator.xml").read_bytes()
-    with writer_mod.LogWriter(path, n_alpha=n_alpha, config=log.config,
-                              attachments={"manipulator.xml": xml}) as w:
+    with writer_mod.LogWriter(path, n_alpha=n_alpha, config=log.config, attachments={"manipulator.xml": xml}) as w:
         w.write_steps(t, data)
         w.finish({"diverged": False})
     return writer_mod.read_log(path)

@@ -35,10 +35,15 @@ _default_gl()
 # simulate (the Python API), Controller and Reference (the law interface), check_controller
 # (is my law consistent?), resolve_law (the law registry), NominalModel, get_plant, read_log.
 _PUBLIC = {
-    "simulate": "umsnn_mj.api", "Result": "umsnn_mj.api", "make_config": "umsnn_mj.api",
-    "Controller": "umsnn_mj.control.base", "Reference": "umsnn_mj.control.base",
-    "check_controller": "umsnn_mj.control.base", "resolve_law": "umsnn_mj.control.registry",
-    "NominalModel": "umsnn_mj.plants", "get_plant": "umsnn_mj.plants",
+    "simulate": "umsnn_mj.api",
+    "Result": "umsnn_mj.api",
+    "make_config": "umsnn_mj.api",
+    "Controller": "umsnn_mj.control.base",
+    "Reference": "umsnn_mj.control.base",
+    "check_controller": "umsnn_mj.control.base",
+    "resolve_law": "umsnn_mj.control.registry",
+    "NominalModel": "umsnn_mj.plants",
+    "get_plant": "umsnn_mj.plants",
     "read_log": "umsnn_mj.log",
 }
 __all__ = sorted(_PUBLIC)

@@ -90,8 +90,15 @@ class Result:
         return pd.DataFrame(cols)
 
 
-def make_config(plant: str = "manipulator", *, law=None, preset: str = "default",
-                duration: float | None = None, set: dict | list | None = None, seed: int | None = None):
+def make_config(
+    plant: str = "manipulator",
+    *,
+    law=None,
+    preset: str = "default",
+    duration: float | None = None,
+    set: dict | list | None = None,
+    seed: int | None = None,
+):
     """The RunConfig that :func:`simulate` runs (the same one ``umsnn-mj run`` builds)."""
     from umsnn_mj.control.base import Controller
     from umsnn_mj.control.registry import resolve_law
@@ -123,9 +130,18 @@ def make_config(plant: str = "manipulator", *, law=None, preset: str = "default"
     return apply_overrides(cfg, dict(items)) if items else cfg
 
 
-def simulate(plant: str = "manipulator", *, law=None, preset: str = "default",
-             duration: float | None = None, set: dict | list | None = None, seed: int | None = None,
-             log: str | Path | None = None, keep: bool = True, progress: bool = False) -> Result:
+def simulate(
+    plant: str = "manipulator",
+    *,
+    law=None,
+    preset: str = "default",
+    duration: float | None = None,
+    set: dict | list | None = None,
+    seed: int | None = None,
+    log: str | Path | None = None,
+    keep: bool = True,
+    progress: bool = False,
+) -> Result:
     """Run ``law`` on ``plant`` and return its arrays and metrics.
 
     ``plant``: "manipulator" or "vibro-cart". ``law``: a registry name ("adaptive-nn", the
@@ -160,5 +176,6 @@ def simulate(plant: str = "manipulator", *, law=None, preset: str = "default",
         topics = rec.topics(width, cols)
     else:
         topics = {}
-    return Result(config=cfg, topics=topics, metrics=metrics, diverged=rollout.diverged,
-                  reason=rollout.reason, log=folder)
+    return Result(
+        config=cfg, topics=topics, metrics=metrics, diverged=rollout.diverged, reason=rollout.reason, log=folder
+    )

@@ -77,8 +77,20 @@ def _replay(cfg, model, r) -> float:
     dn = np.ascontiguousarray(r.topics["/disturbance"]["mismatched"])
     kernel = _replay_kernel()
     t0 = time.perf_counter()
-    kernel(fk.MJ_STEP, model._address, data._address, cfg.sim.control_every, data.ctrl, act,
-           data.qfrc_applied, int(vadr[0]), int(vadr[1]), tau, dc, dn)
+    kernel(
+        fk.MJ_STEP,
+        model._address,
+        data._address,
+        cfg.sim.control_every,
+        data.ctrl,
+        act,
+        data.qfrc_applied,
+        int(vadr[0]),
+        int(vadr[1]),
+        tau,
+        dc,
+        dn,
+    )
     return time.perf_counter() - t0
 
 
@@ -105,8 +117,13 @@ def bench_plant(plant: str, *, steps: int = 300_000, repeats: int = 3, fast: boo
                 simulate_logged(c, path, model=model, xml=xml)
                 t[key] = min(t[key], time.perf_counter() - t0)
     us = 1e6 / n_phys
-    out = {"plant": plant, "steps": n_phys, "fast": fast, "timestep": cfg.sim.timestep, **{f"{k}_us": v * us for k, v in t.items()
-                                                               if np.isfinite(v)}}
+    out = {
+        "plant": plant,
+        "steps": n_phys,
+        "fast": fast,
+        "timestep": cfg.sim.timestep,
+        **{f"{k}_us": v * us for k, v in t.items() if np.isfinite(v)},
+    }
     for k in ("replay", "loop", "full", "default"):
         if np.isfinite(t[k]):
             out[f"ratio_{k}"] = t[k] / t["bare"]
@@ -117,8 +134,10 @@ def bench_plant(plant: str, *, steps: int = 300_000, repeats: int = 3, fast: boo
     return out
 
 
-EXAMPLE_LAW = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples",
-                           "laws", "sliding_mode.py") + ":SlidingMode"
+EXAMPLE_LAW = (
+    os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "laws", "sliding_mode.py")
+    + ":SlidingMode"
+)
 
 
 def bench_law(plant: str, law: str, *, steps: int = 20_000, repeats: int = 3) -> dict:
@@ -137,26 +156,48 @@ def bench_law(plant: str, law: str, *, steps: int = 20_000, repeats: int = 3) ->
         sim.run()
         loop, fast = min(loop, sim.loop_seconds), sim.fast
         bare = min(bare, _bare(model, sim.k * cfg.sim.control_every))
-    return {"plant": plant, "law": law, "fast": fast, "steps": steps, "loop_us": loop / steps * 1e6,
-            "bare_us": bare / steps * 1e6, "ratio": loop / bare}
+    return {
+        "plant": plant,
+        "law": law,
+        "fast": fast,
+        "steps": steps,
+        "loop_us": loop / steps * 1e6,
+        "bare_us": bare / steps * 1e6,
+        "ratio": loop / bare,
+    }
 
 
 def print_laws(rows: list[dict]) -> None:
-    print("\na law's step: closed loop (no log) per control step, and ratio to bare mj_step over "
-          "the same physics (best of 3)")
+    print(
+        "\na law's step: closed loop (no log) per control step, and ratio to bare mj_step over "
+        "the same physics (best of 3)"
+    )
     for r in rows:
         path = "compiled" if r["fast"] else "python"
         name = r["law"] if ":" not in r["law"] else r["law"].rsplit("/", 1)[-1]
-        print(f"  {r['plant']:<12}{name:<34}{path:<10}{r['loop_us']:>8.2f} us  "
-              f"mj_step {r['bare_us']:>7.2f} us  {r['ratio']:.2f}x")
+        print(
+            f"  {r['plant']:<12}{name:<34}{path:<10}{r['loop_us']:>8.2f} us  "
+            f"mj_step {r['bare_us']:>7.2f} us  {r['ratio']:.2f}x"
+        )
 
 
 def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
     """One ``umsnn-mj run`` in a child process: peak RSS, time to first step, log size."""
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "run")
-        cmd = [sys.executable, "-m", "umsnn_mj.cli", "run", plant, "--duration", str(duration),
-               "--no-progress", "--out", out, *extra]
+        cmd = [
+            sys.executable,
+            "-m",
+            "umsnn_mj.cli",
+            "run",
+            plant,
+            "--duration",
+            str(duration),
+            "--no-progress",
+            "--out",
+            out,
+            *extra,
+        ]
         t0 = time.time()
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=cwd)
         try:
@@ -169,8 +210,14 @@ def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
         err = p.stderr.read().decode()
         p.stderr.close()
         p.returncode = os.waitstatus_to_exitcode(status)
-        res = {"plant": plant, "duration": duration, "exit": p.returncode, "wall_s": wall,
-               "peak_rss_mb": usage.ru_maxrss / 1024.0, "stderr": err.strip()}
+        res = {
+            "plant": plant,
+            "duration": duration,
+            "exit": p.returncode,
+            "wall_s": wall,
+            "peak_rss_mb": usage.ru_maxrss / 1024.0,
+            "stderr": err.strip(),
+        }
         run_dir = out if os.path.isdir(out) else out + ".incomplete"
         if os.path.isdir(run_dir):
             timing = json.load(open(os.path.join(run_dir, "timing.json")))
@@ -186,51 +233,65 @@ def run_process(plant: str, duration: float, *, extra=(), cwd=None) -> dict:
 DURATIONS = {"manipulator": (10.0, 300.0), "vibro-cart": (1.0, 20.0)}  # s: short, long
 
 
-def bench_cli(*, steps: int = 300_000, plain: bool = False, processes: bool = True,
-              long: dict | None = None, laws=None) -> int:
+def bench_cli(
+    *, steps: int = 300_000, plain: bool = False, processes: bool = True, long: dict | None = None, laws=None
+) -> int:
     laws = list(laws) if laws else ["pd"] + ([EXAMPLE_LAW] if os.path.isfile(EXAMPLE_LAW.rsplit(":", 1)[0]) else [])
-    law_rows = [bench_law(p, law, steps=min(20_000, max(steps // 15, 1000)))
-                for law in laws for p in ("manipulator", "vibro-cart")]
+    law_rows = [
+        bench_law(p, law, steps=min(20_000, max(steps // 15, 1000)))
+        for law in laws
+        for p in ("manipulator", "vibro-cart")
+    ]
     print_laws(law_rows)
     rows = [bench_plant(p, steps=steps) for p in ("manipulator", "vibro-cart")]
     if plain:
-        rows += [bench_plant(p, steps=min(steps, 5000), fast=False, repeats=1)
-                 for p in ("manipulator", "vibro-cart")]
-    print("cost per physics step (best of 3), and ratio to bare mj_step at rest "
-          "[ratio to the replayed physics in brackets]")
-    print(f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>11}{'loop':>24}{'loop+log full':>24}"
-          f"{'loop+log 1 kHz':>24}")
+        rows += [bench_plant(p, steps=min(steps, 5000), fast=False, repeats=1) for p in ("manipulator", "vibro-cart")]
+    print(
+        "cost per physics step (best of 3), and ratio to bare mj_step at rest "
+        "[ratio to the replayed physics in brackets]"
+    )
+    print(
+        f"{'plant':<12}{'path':<7}{'mj_step':>10}{'replay':>11}{'loop':>24}{'loop+log full':>24}{'loop+log 1 kHz':>24}"
+    )
     for r in rows:
-        def cell(k):
+
+        def cell(k, r=r):
             if f"{k}_us" not in r:
                 return "-"
             rep = f" [{r[f'ratio_{k}_replay']:.2f}]" if f"ratio_{k}_replay" in r else ""
             return f"{r[f'{k}_us']:.2f} us {r[f'ratio_{k}']:.2f}x{rep}"
+
         replay = f"{r['replay_us']:.2f} us" if "replay_us" in r else "-"
-        print(f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
-              f"{replay:>11}{cell('loop'):>24}{cell('full'):>24}{cell('default'):>24}")
+        print(
+            f"{r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}{r['bare_us']:>7.2f} us"
+            f"{replay:>11}{cell('loop'):>24}{cell('full'):>24}{cell('default'):>24}"
+        )
     print("targets: arm loop+log full <= 1.3x bare mj_step, <= 1.1x at the default rate")
     print("wall time per simulated second (default preset; < 1 s: faster than real time):")
     for r in rows:
         per = 1e-6 / r["timestep"]  # us per step -> s per simulated s
-        print(f"  {r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}loop {r['loop_us'] * per:.2f} s, "
-              f"loop+log 1 kHz {r['default_us'] * per:.2f} s (step {r['timestep']:g} s)")
+        print(
+            f"  {r['plant']:<12}{'numba' if r['fast'] else 'plain':<7}loop {r['loop_us'] * per:.2f} s, "
+            f"loop+log 1 kHz {r['default_us'] * per:.2f} s (step {r['timestep']:g} s)"
+        )
     if processes:
         long = long or {}
         print("\nwhole runs (child processes, default preset and log rate):")
-        print(f"{'plant':<12}{'duration':>10}{'wall':>9}{'peak RSS':>11}{'first step':>12}"
-              f"{'log':>11}{'log/sim s':>12}")
+        print(f"{'plant':<12}{'duration':>10}{'wall':>9}{'peak RSS':>11}{'first step':>12}{'log':>11}{'log/sim s':>12}")
         for plant, (short, lng) in DURATIONS.items():
             res = [run_process(plant, d) for d in (short, long.get(plant, lng))]
             for r in res:
                 if "first_step_s" not in r:
                     print(f"{plant:<12}{r['duration']:>9g}s  failed (exit {r['exit']}): {r['stderr'][-200:]}")
                     continue
-                print(f"{plant:<12}{r['duration']:>9g}s{r['wall_s']:>8.1f}s{r['peak_rss_mb']:>8.0f} MB"
-                      f"{r['first_step_s']:>11.2f}s{r['log_bytes'] / 1e6:>8.2f} MB"
-                      f"{r['log_bytes_per_s'] / 1e3:>9.1f} kB"
-                      + ("  (diverged)" if r.get("diverged") else ""))
+                print(
+                    f"{plant:<12}{r['duration']:>9g}s{r['wall_s']:>8.1f}s{r['peak_rss_mb']:>8.0f} MB"
+                    f"{r['first_step_s']:>11.2f}s{r['log_bytes'] / 1e6:>8.2f} MB"
+                    f"{r['log_bytes_per_s'] / 1e3:>9.1f} kB" + ("  (diverged)" if r.get("diverged") else "")
+                )
             if all("peak_rss_mb" in r for r in res):
-                print(f"{'':<12}peak RSS long / short: {res[1]['peak_rss_mb'] / res[0]['peak_rss_mb']:.3f} "
-                      "(target <= 1.15)")
+                print(
+                    f"{'':<12}peak RSS long / short: {res[1]['peak_rss_mb'] / res[0]['peak_rss_mb']:.3f} "
+                    "(target <= 1.15)"
+                )
     return 0

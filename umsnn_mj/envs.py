@@ -63,20 +63,19 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
+from umsnn_mj.control.base import Reference
 from umsnn_mj.errors import ConfigError
 from umsnn_mj.plants import PLANTS, get_plant
 from umsnn_mj.sim.config import RunConfig, apply_overrides
 from umsnn_mj.sim.presets import get_preset
 from umsnn_mj.sim.reference import reference_stream
-from umsnn_mj.control.base import Reference
 from umsnn_mj.sim.runner import PlantIO, build_controller, build_model
 
 OBSERVATIONS = ("q", "qdot", "q_d", "qdot_d", "qddot_d", "time")  # names, in order
 ERROR_MARGIN = 0.1  # rad, |q_tilde_c| at which the tracking term of the reward is 0.1
 
 # keyword sections of load(**config_overrides): a dict of key -> value each
-_SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "perturb", "model_error_pct",
-             "law_params")
+_SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "perturb", "model_error_pct", "law_params")
 _TOP_KEYS = ("seed", "q0", "qd0", "law", "mjcf", "mjcf_params")
 # environment_kwargs that would change the control grid the reference and the law live on
 _GRID_KWARGS = {"n_sub_steps": "sim.control_every", "control_timestep": "sim.control_every"}
@@ -109,7 +108,8 @@ class TrackingTask(base.Task):
     def observation_spec(self, physics):
         shapes = {"time": ()}
         return collections.OrderedDict(
-            (name, specs.Array(shapes.get(name, (2,)), np.float64, name=name)) for name in OBSERVATIONS)
+            (name, specs.Array(shapes.get(name, (2,)), np.float64, name=name)) for name in OBSERVATIONS
+        )
 
     # action_spec: base.Task's, i.e. dm_control.mujoco.action_spec(physics) from ctrlrange
 
@@ -158,15 +158,18 @@ class TrackingTask(base.Task):
         return float(physics.data.qpos[self._qadr[0]] - self._row[0])
 
     def get_reward(self, physics):
-        return reward(self.tracking_error(physics), self._u, error_margin=self.error_margin,
-                      u_max=self._u_max)
+        return reward(self.tracking_error(physics), self._u, error_margin=self.error_margin, u_max=self._u_max)
 
     def get_termination(self, physics):
         """0 (a failure) when q or qdot is non-finite or beyond sim.state_max, as the runner's
         divergence check on the state; None (go on) otherwise."""
         d, bound = physics.data, self.cfg.sim.state_max
-        ok = (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
-              and np.abs(d.qpos[self._qadr]).max() <= bound and np.abs(d.qvel[self._vadr]).max() <= bound)
+        ok = (
+            np.isfinite(d.qpos).all()
+            and np.isfinite(d.qvel).all()
+            and np.abs(d.qpos[self._qadr]).max() <= bound
+            and np.abs(d.qvel[self._vadr]).max() <= bound
+        )
         return None if ok else 0.0
 
 
@@ -190,8 +193,14 @@ TASKS = {"track": TrackingTask}
 ALL_TASKS = tuple((plant, task) for plant in PLANTS for task in TASKS)  # as dm_control.suite's
 
 
-def make_env(cfg: RunConfig, *, task: str = "track", task_kwargs: dict | None = None,
-             environment_kwargs: dict | None = None, random=None) -> control.Environment:
+def make_env(
+    cfg: RunConfig,
+    *,
+    task: str = "track",
+    task_kwargs: dict | None = None,
+    environment_kwargs: dict | None = None,
+    random=None,
+) -> control.Environment:
     """A dm_control Environment for ``cfg`` (the model with cfg's true parameters).
 
     ``task_kwargs`` go to the task (``error_margin``); ``environment_kwargs`` to
@@ -204,8 +213,9 @@ def make_env(cfg: RunConfig, *, task: str = "track", task_kwargs: dict | None = 
     env_kw = dict(environment_kwargs or {})
     for key, instead in _GRID_KWARGS.items():
         if key in env_kw:
-            raise ConfigError(f"environment_kwargs {key}: the control step is the config's; "
-                              f"set {instead} (and sim.timestep) instead")
+            raise ConfigError(
+                f"environment_kwargs {key}: the control step is the config's; set {instead} (and sim.timestep) instead"
+            )
     env_kw.setdefault("time_limit", cfg.sim.duration)
     _, xml = build_model(cfg, return_xml=True)
     physics = dm_mujoco.Physics.from_xml_string(xml)
@@ -219,8 +229,7 @@ def _flatten_overrides(config_overrides: dict) -> dict:
     for key, value in config_overrides.items():
         if key in _SECTIONS:
             if not isinstance(value, dict):
-                raise ConfigError(f"{key}={value!r}: a dict of {key} fields, e.g. "
-                                  f"{key}={{'name': value}}")
+                raise ConfigError(f"{key}={value!r}: a dict of {key} fields, e.g. {key}={{'name': value}}")
             prefix = "law" if key == "law_params" else key  # a law's own parameters: law.<name>
             flat.update({f"{prefix}.{k}": v for k, v in value.items()})
         elif key in _TOP_KEYS:
@@ -230,9 +239,17 @@ def _flatten_overrides(config_overrides: dict) -> dict:
     return flat
 
 
-def load(plant: str, task: str = "track", *, preset: str = "default", overrides=(),
-         task_kwargs: dict | None = None, environment_kwargs: dict | None = None, random=None,
-         **config_overrides) -> control.Environment:
+def load(
+    plant: str,
+    task: str = "track",
+    *,
+    preset: str = "default",
+    overrides=(),
+    task_kwargs: dict | None = None,
+    environment_kwargs: dict | None = None,
+    random=None,
+    **config_overrides,
+) -> control.Environment:
     """The environment of ``plant`` ("manipulator", "vibro-cart") and ``task`` ("track"), as
     ``dm_control.suite.load(domain_name, task_name, task_kwargs, environment_kwargs)``.
 
@@ -254,8 +271,7 @@ def load(plant: str, task: str = "track", *, preset: str = "default", overrides=
         cfg = apply_overrides(cfg, list(overrides))
     if config_overrides:
         cfg = apply_overrides(cfg, _flatten_overrides(config_overrides))
-    return make_env(cfg, task=task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs,
-                    random=random)
+    return make_env(cfg, task=task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs, random=random)
 
 
 class ControllerPolicy:

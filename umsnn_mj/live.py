@@ -86,8 +86,7 @@ def _check_host(host: str) -> str:
     except ValueError:
         ok = False
     if not ok:
-        raise ConfigError(f"live host {host!r}: only loopback addresses are served "
-                          "(127.0.0.1, ::1, localhost)")
+        raise ConfigError(f"live host {host!r}: only loopback addresses are served (127.0.0.1, ::1, localhost)")
     return host
 
 
@@ -165,11 +164,21 @@ class LiveServer:
     the sleep the pacing uses (tests pass their own).
     """
 
-    def __init__(self, *, port: int = DEFAULT_PORT, host: str = "127.0.0.1",
-                 rate_hz: float = DEFAULT_RATE_HZ, scene_rate_hz: float = DEFAULT_SCENE_RATE_HZ,
-                 realtime: bool = False, scene=None, n_alpha: int | None = None,
-                 name: str = "umsnn-mj", message_backlog_size: int = 1024,
-                 clock=time.perf_counter, sleep=time.sleep):
+    def __init__(
+        self,
+        *,
+        port: int = DEFAULT_PORT,
+        host: str = "127.0.0.1",
+        rate_hz: float = DEFAULT_RATE_HZ,
+        scene_rate_hz: float = DEFAULT_SCENE_RATE_HZ,
+        realtime: bool = False,
+        scene=None,
+        n_alpha: int | None = None,
+        name: str = "umsnn-mj",
+        message_backlog_size: int = 1024,
+        clock=time.perf_counter,
+        sleep=time.sleep,
+    ):
         import foxglove
 
         host = _check_host(host)
@@ -185,8 +194,7 @@ class LiveServer:
         self._ctx = foxglove.Context()
         self._channels: dict[str, foxglove.Channel] = {}
         for topic in TOPICS:
-            self._add(topic, proto.message_name(topic), proto.SCHEMA_ENCODING,
-                      proto.file_descriptor_set(topic))
+            self._add(topic, proto.message_name(topic), proto.SCHEMA_ENCODING, proto.file_descriptor_set(topic))
         self._initial: list = []
         if scene is not None:
             for topic, schema_name, encoding, data in scene.channels():
@@ -205,10 +213,15 @@ class LiveServer:
         self._host = host
         try:  # the sdk's server on a free loopback port of its own, behind the front
             server = foxglove.start_server(
-                name=name, host="127.0.0.1", port=0, context=self._ctx,
-                capabilities=[Capability.Time], supported_encodings=[proto.MESSAGE_ENCODING],
+                name=name,
+                host="127.0.0.1",
+                port=0,
+                context=self._ctx,
+                capabilities=[Capability.Time],
+                supported_encodings=[proto.MESSAGE_ENCODING],
                 server_listener=_Listener(self._scene_due),
-                message_backlog_size=message_backlog_size)
+                message_backlog_size=message_backlog_size,
+            )
         except RuntimeError as exc:  # FoxgloveError
             raise ConfigError(f"live server: {exc}") from None
         try:
@@ -225,8 +238,11 @@ class LiveServer:
         import foxglove
 
         self._channels[topic] = foxglove.Channel(
-            topic, schema=foxglove.Schema(name=schema_name, encoding=encoding, data=data),
-            message_encoding=proto.MESSAGE_ENCODING, context=self._ctx)
+            topic,
+            schema=foxglove.Schema(name=schema_name, encoding=encoding, data=data),
+            message_encoding=proto.MESSAGE_ENCODING,
+            context=self._ctx,
+        )
 
     # --- what a viewer needs ----------------------------------------------------------
 
@@ -284,8 +300,7 @@ class LiveServer:
                 if topic not in TOPICS or not idx.size:
                     continue
                 codec = self._codec(topic, data)
-                rows = codec.encode(t[idx], {f.name: np.asarray(fields[f.name])[idx]
-                                             for f in codec.fields})
+                rows = codec.encode(t[idx], {f.name: np.asarray(fields[f.name])[idx] for f in codec.fields})
                 batches.append((ns[idx], topic, [r.tobytes() for r in rows]))
         if scene_messages is None and self.scene is not None and "/state" in data:
             sel = self._thin_scene.select(ns)
@@ -300,8 +315,9 @@ class LiveServer:
                 ok &= np.all(np.isfinite(q_d), axis=1)
             sel = sel[ok]
             if sel.size:
-                payloads = self.scene.transforms(q[ok], q_d[ok] if (q_d is not None and self.scene.ghost)
-                                                 else None, ns[sel])
+                payloads = self.scene.transforms(
+                    q[ok], q_d[ok] if (q_d is not None and self.scene.ghost) else None, ns[sel]
+                )
                 batches.append((ns[sel], TF_TOPIC, payloads))
         for topic, times, payloads in scene_messages or ():
             if topic != TF_TOPIC:
@@ -340,8 +356,11 @@ class LiveServer:
 
     def _publish_paced(self, batches) -> None:
         """Every message in time order, each when the wall clock reaches its time."""
-        items = [(int(lt), k, topic, p) for k, (times, topic, payloads) in enumerate(batches)
-                 for lt, p in zip(np.asarray(times, dtype=np.uint64).tolist(), payloads)]
+        items = [
+            (int(lt), k, topic, p)
+            for k, (times, topic, payloads) in enumerate(batches)
+            for lt, p in zip(np.asarray(times, dtype=np.uint64).tolist(), payloads)
+        ]
         items.sort(key=lambda it: (it[0], it[1]))
         for lt, _, topic, p in items:
             due = self._wall0 + (lt - self._sim0) * 1e-9
@@ -411,8 +430,12 @@ def _read_head(sock: socket.socket) -> tuple[bytes, bytes] | None:
 
 
 def _offered(head: bytes) -> list[str]:
-    return [p.strip().decode("latin-1") for m in _PROTO_HEADER.finditer(head)
-            for p in m.group(1).strip().split(b",") if p.strip()]
+    return [
+        p.strip().decode("latin-1")
+        for m in _PROTO_HEADER.finditer(head)
+        for p in m.group(1).strip().split(b",")
+        if p.strip()
+    ]
 
 
 def _set_protocol(head: bytes, value: str) -> bytes:
@@ -441,8 +464,7 @@ class _Front:
             self._sock.listen(16)
         except OSError as exc:
             self._sock.close()
-            raise ConfigError(f"live server on {host}:{port}: {exc.strerror or exc}; "
-                              "choose another --port") from None
+            raise ConfigError(f"live server on {host}:{port}: {exc.strerror or exc}; choose another --port") from None
         self.port = int(self._sock.getsockname()[1])
         self._open: set[socket.socket] = set()
         self._lock = threading.Lock()

@@ -23,9 +23,7 @@ def models_dir() -> Path:
     for cand in _CANDIDATES:
         if (cand / "manipulator.xml").is_file():
             return cand
-    raise ModelError(
-        "MJCF folder not found: looked in " + ", ".join(str(c) for c in _CANDIDATES)
-    )
+    raise ModelError("MJCF folder not found: looked in " + ", ".join(str(c) for c in _CANDIDATES))
 
 
 def model_path(filename: str) -> Path:
@@ -59,16 +57,21 @@ def compile_spec(spec: mujoco.MjSpec, path: str | Path) -> mujoco.MjModel:
 INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
 
 
-def integrator_enum(name: str) -> "mujoco.mjtIntegrator":
+def integrator_enum(name: str) -> mujoco.mjtIntegrator:
     """MuJoCo's integrator enum from its lower-case name."""
     from umsnn_mj.errors import ConfigError
 
-    table = dict(zip(INTEGRATORS, (
-        mujoco.mjtIntegrator.mjINT_EULER,
-        mujoco.mjtIntegrator.mjINT_RK4,
-        mujoco.mjtIntegrator.mjINT_IMPLICIT,
-        mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    )))
+    table = dict(
+        zip(
+            INTEGRATORS,
+            (
+                mujoco.mjtIntegrator.mjINT_EULER,
+                mujoco.mjtIntegrator.mjINT_RK4,
+                mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+            ),
+        )
+    )
     try:
         return table[name.lower()]
     except KeyError:
@@ -108,10 +111,14 @@ def overwritten_values(before: mujoco.MjModel, after: mujoco.MjModel) -> list[st
     def name(kind, i):
         return mujoco.mj_id2name(before, kind, i) or f"#{i}"
 
-    fields = (("body_mass", mujoco.mjtObj.mjOBJ_BODY, "mass"), ("body_ipos", mujoco.mjtObj.mjOBJ_BODY, "ipos"),
-              ("body_inertia", mujoco.mjtObj.mjOBJ_BODY, "inertia"), ("body_pos", mujoco.mjtObj.mjOBJ_BODY, "pos"),
-              ("dof_damping", mujoco.mjtObj.mjOBJ_DOF, "damping"),
-              ("dof_frictionloss", mujoco.mjtObj.mjOBJ_DOF, "frictionloss"))
+    fields = (
+        ("body_mass", mujoco.mjtObj.mjOBJ_BODY, "mass"),
+        ("body_ipos", mujoco.mjtObj.mjOBJ_BODY, "ipos"),
+        ("body_inertia", mujoco.mjtObj.mjOBJ_BODY, "inertia"),
+        ("body_pos", mujoco.mjtObj.mjOBJ_BODY, "pos"),
+        ("dof_damping", mujoco.mjtObj.mjOBJ_DOF, "damping"),
+        ("dof_frictionloss", mujoco.mjtObj.mjOBJ_DOF, "frictionloss"),
+    )
     for attr, kind, label in fields:
         a, b = getattr(before, attr), getattr(after, attr)
         if a.shape != b.shape:
@@ -141,15 +148,20 @@ def check_plant_model(model: mujoco.MjModel, plant, where) -> None:
     for jname, unit in zip(plant.joints, plant.units):
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)
         if jid < 0:
-            raise ModelError(f"{where}: no joint named {jname!r} (plant {plant.name} needs joints "
-                             f"{', '.join(plant.joints)} and actuator {plant.actuator!r})")
+            raise ModelError(
+                f"{where}: no joint named {jname!r} (plant {plant.name} needs joints "
+                f"{', '.join(plant.joints)} and actuator {plant.actuator!r})"
+            )
         want = mujoco.mjtJoint.mjJNT_HINGE if unit == "rad" else mujoco.mjtJoint.mjJNT_SLIDE
         if model.jnt_type[jid] != want:
-            raise ModelError(f"{where}: joint {jname!r} must be a "
-                             f"{'hinge' if unit == 'rad' else 'slide'} (plant {plant.name})")
+            raise ModelError(
+                f"{where}: joint {jname!r} must be a {'hinge' if unit == 'rad' else 'slide'} (plant {plant.name})"
+            )
     if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, plant.actuator) < 0:
-        raise ModelError(f"{where}: no actuator named {plant.actuator!r} (plant {plant.name}): add "
-                         f"<motor name=\"{plant.actuator}\" joint=\"{plant.joints[0]}\"/> to <actuator>")
+        raise ModelError(
+            f"{where}: no actuator named {plant.actuator!r} (plant {plant.name}): add "
+            f'<motor name="{plant.actuator}" joint="{plant.joints[0]}"/> to <actuator>'
+        )
     if model.nu != 1:
         raise ModelError(f"{where}: {model.nu} actuators; plant {plant.name} drives one, {plant.actuator!r}")
 
@@ -165,8 +177,7 @@ def file_timestep(path) -> float | None:
     import xml.etree.ElementTree as ET
 
     try:
-        steps = [o.get("timestep") for o in ET.parse(path).getroot().iter("option")
-                 if o.get("timestep") is not None]
+        steps = [o.get("timestep") for o in ET.parse(path).getroot().iter("option") if o.get("timestep") is not None]
         return float(steps[-1]) if steps else None
     except (ET.ParseError, OSError, ValueError):
         return None
@@ -183,9 +194,13 @@ def check_user_model(model: mujoco.MjModel, plant, path, timestep: float) -> Non
     check_plant_model(model, plant, f"MJCF {path}")
     extra = extra_joints(model, plant)
     if extra:
-        raise ModelError(f"MJCF {path} has joints the {plant.name} plant does not have "
-                         f"({', '.join(extra)}): they would be neither controlled nor logged; remove them")
+        raise ModelError(
+            f"MJCF {path} has joints the {plant.name} plant does not have "
+            f"({', '.join(extra)}): they would be neither controlled nor logged; remove them"
+        )
     dt = file_timestep(path)
     if dt is not None and not math.isclose(dt, timestep, rel_tol=1e-9):
-        raise ConfigError(f"MJCF {path} sets timestep {dt:g} s but the run uses sim.timestep = "
-                          f"{timestep:g} s: make them agree (--set sim.timestep={dt:g}, or edit the MJCF)")
+        raise ConfigError(
+            f"MJCF {path} sets timestep {dt:g} s but the run uses sim.timestep = "
+            f"{timestep:g} s: make them agree (--set sim.timestep={dt:g}, or edit the MJCF)"
+        )

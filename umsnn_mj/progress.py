@@ -22,7 +22,11 @@ def bar(file=None, **kw):
     if not (isatty is not None and isatty()):
         # mininterval: between two prints on update; maxinterval: tqdm's monitor thread
         # otherwise forces a print every 10 s of a slow bar
-        kw.update(mininterval=max(kw.get("mininterval", 0.1), FILE_INTERVAL_S),
-                  maxinterval=max(kw.get("maxinterval", 10.0), FILE_INTERVAL_S), ascii=True,
-                  dynamic_ncols=False, ncols=kw.get("ncols", 100))
+        kw.update(
+            mininterval=max(kw.get("mininterval", 0.1), FILE_INTERVAL_S),
+            maxinterval=max(kw.get("maxinterval", 10.0), FILE_INTERVAL_S),
+            ascii=True,
+            dynamic_ncols=False,
+            ncols=kw.get("ncols", 100),
+        )
     return tqdm(file=file, **kw)

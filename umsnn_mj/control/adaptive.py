@@ -77,6 +77,7 @@ from umsnn_mj.control import equations as eq
 from umsnn_mj.control import rbf
 from umsnn_mj.control.equations import BALL_RTOL  # noqa: F401  (re-exported)
 from umsnn_mj.errors import ConfigError
+
 Z10 = tuple[float, float, float, float, float, float, float, float, float, float]  # one per z entry
 
 
@@ -139,13 +140,23 @@ class ControllerConfig:
             raise ConfigError(f"controller.theorem = {self.theorem!r}: allowed 1, 2")
         if len(self.Lambda) != 2 or not all(np.isfinite(x) and x > 0 for x in self.Lambda):
             raise ConfigError(f"controller.Lambda = {self.Lambda!r}: two positive numbers")
-        for name in ("K1", "K2", "K3", "Gamma", "rho", "eta_r", "Upsilon", "W_N", "rbf_width",
-                     "sign_eps", "mu0"):
+        for name in ("K1", "K2", "K3", "Gamma", "rho", "eta_r", "Upsilon", "W_N", "rbf_width", "sign_eps", "mu0"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"controller.{name} = {v!r}: must be a finite number > 0")
-        for name in ("Gamma_p", "beta_m", "beta", "mu_decay", "kappa0", "rbf_span", "tau_n_max",
-                     "eta_leak", "eta_emod", "eta_max", "eta_deadzone"):
+        for name in (
+            "Gamma_p",
+            "beta_m",
+            "beta",
+            "mu_decay",
+            "kappa0",
+            "rbf_span",
+            "tau_n_max",
+            "eta_leak",
+            "eta_emod",
+            "eta_max",
+            "eta_deadzone",
+        ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ConfigError(f"controller.{name} = {v!r}: must be a finite number >= 0")
@@ -156,8 +167,7 @@ class ControllerConfig:
         if not 1 <= self.n_nodes <= MAX_NODES:  # memory and step time grow with it
             raise ConfigError(f"controller.n_nodes = {self.n_nodes!r}: must be in [1, {MAX_NODES}]")
         if self.rbf_layout not in rbf.LAYOUTS:
-            raise ConfigError(f"controller.rbf_layout = {self.rbf_layout!r}: "
-                              f"allowed {', '.join(rbf.LAYOUTS)}")
+            raise ConfigError(f"controller.rbf_layout = {self.rbf_layout!r}: allowed {', '.join(rbf.LAYOUTS)}")
         if len(self.rbf_offset) != rbf.Z_DIM or not all(np.isfinite(x) for x in self.rbf_offset):
             raise ConfigError(f"controller.rbf_offset = {self.rbf_offset!r}: {rbf.Z_DIM} finite numbers")
         if len(self.rbf_scale) != rbf.Z_DIM or not all(np.isfinite(x) and x > 0 for x in self.rbf_scale):
@@ -223,8 +233,16 @@ class AdaptiveNNController:
     the reference, nothing else.
     """
 
-    def __init__(self, cfg: ControllerConfig, *, regressor, n_alpha: int, dt: float,
-                 alpha_nominal: np.ndarray | None = None, plant_code: int | None = None):
+    def __init__(
+        self,
+        cfg: ControllerConfig,
+        *,
+        regressor,
+        n_alpha: int,
+        dt: float,
+        alpha_nominal: np.ndarray | None = None,
+        plant_code: int | None = None,
+    ):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigError(f"control period {dt!r}: must be > 0")
         self.cfg = cfg
@@ -247,9 +265,13 @@ class AdaptiveNNController:
             a0 = np.array(alpha_nominal, dtype=float) * cfg.regressor_sign
         else:
             a0 = np.zeros(n_alpha)
-        self.state = ControllerState(alpha_hat=a0.copy(), W_hat=np.zeros(cfg.n_nodes),
-                                     eta=float(cfg.eta0), kappa=float(cfg.kappa0),
-                                     alpha_anchor=a0.copy())
+        self.state = ControllerState(
+            alpha_hat=a0.copy(),
+            W_hat=np.zeros(cfg.n_nodes),
+            eta=float(cfg.eta0),
+            kappa=float(cfg.kappa0),
+            alpha_anchor=a0.copy(),
+        )
 
     # --- building blocks, one per equation -------------------------------------------------
     def sgn(self, x: float) -> float:
@@ -260,8 +282,9 @@ class AdaptiveNNController:
         """Eqs (17), (19), (20); with wrap_qn the passive angle error is taken in [-pi, pi)."""
         ref = np.concatenate((q_d, qdot_d, qddot_d)).astype(float)
         out = np.zeros((5, 2))
-        eq.filtered_errors(self.g, np.asarray(q, dtype=float), np.asarray(qd, dtype=float), ref,
-                           out[0], out[1], out[2], out[3], out[4])
+        eq.filtered_errors(
+            self.g, np.asarray(q, dtype=float), np.asarray(qd, dtype=float), ref, out[0], out[1], out[2], out[3], out[4]
+        )
         q_tilde, qdot_tilde, rho, rho_dot, delta = out
         return q_tilde, qdot_tilde, rho, rho_dot, delta
 
@@ -269,8 +292,7 @@ class AdaptiveNNController:
         """Collocated regressor (plant's, corrected; times regressor_sign)."""
         Y = np.zeros(self.n_alpha)
         f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
-        eq.regressor(self.plant_code, f(q), f(qd), f(rho), f(rho_dot), self.g[eq.G_GMODEL],
-                     self.g[eq.G_YSIGN], Y)
+        eq.regressor(self.plant_code, f(q), f(qd), f(rho), f(rho_dot), self.g[eq.G_GMODEL], self.g[eq.G_YSIGN], Y)
         return Y
 
     def xi(self, delta_c: float) -> float:
@@ -294,8 +316,7 @@ class AdaptiveNNController:
         """Eq (40d) (Theorem 2) or (25d) (Theorem 1, with delta_n zeta), plus the leakage
         terms when switched on; 0 while eta is frozen (use_eta off, or in the dead zone)."""
         st = self.state
-        return float(eq.eta_dot(self.g, float(st.eta), float(delta_n), float(chi_hat),
-                                float(st.kappa), float(t)))
+        return float(eq.eta_dot(self.g, float(st.eta), float(delta_n), float(chi_hat), float(st.kappa), float(t)))
 
     def eta_next(self, delta_n: float, chi_hat: float, t: float) -> float:
         """eta after one control period: Euler on eta_dot, or (eta_step="exact") the fractional
@@ -303,8 +324,7 @@ class AdaptiveNNController:
         |eta|+ = max(0, |eta|^(1-p) + (1-p) b dt)^(1/(1-p)), p = 1/(2n+1), the leakage terms by
         Euler; then the clip to |eta| <= eta_max when on."""
         st = self.state
-        return float(eq.eta_next(self.g, float(st.eta), float(delta_n), float(chi_hat),
-                                 float(st.kappa), float(t)))
+        return float(eq.eta_next(self.g, float(st.eta), float(delta_n), float(chi_hat), float(st.kappa), float(t)))
 
     def kappa_dot(self, delta_n: float, t: float) -> float:
         """Eq (25f): delta_n^2 / (|delta_n| + mu) (the step uses it with Theorem 1 only)."""
@@ -332,8 +352,9 @@ class AdaptiveNNController:
     def chi_hat(self, q_tilde, qdot_tilde, ref) -> float:
         """Eqs (22), (10), (11): chi_hat = W_hat^T phi(s), s the scaled input; phi is kept in
         ``self.phi`` for the weights' step."""
-        return float(eq.rbf(self.g, q_tilde, qdot_tilde, ref, self.centres, self._zmap,
-                            self.state.W_hat, self._zs, self._phi))
+        return float(
+            eq.rbf(self.g, q_tilde, qdot_tilde, ref, self.centres, self._zmap, self.state.W_hat, self._zs, self._phi)
+        )
 
     @property
     def phi(self) -> np.ndarray:
@@ -362,6 +383,15 @@ class AdaptiveNNController:
             eq.w_step(g, st.W_hat, self._phi, delta_n, self._dw)  # (28) / (40e), with the projection
         st.eta = eta_new
         st.kappa = st.kappa + self.dt * d_kappa
-        return ControlOutput(tau=tau_c + tau_n, tau_c=tau_c, tau_n=tau_n, xi=xi, q_tilde=q_tilde,
-                             qdot_tilde=qdot_tilde, delta=delta, rho=rho, rho_dot=rho_dot,
-                             chi_hat=chi_hat)
+        return ControlOutput(
+            tau=tau_c + tau_n,
+            tau_c=tau_c,
+            tau_n=tau_n,
+            xi=xi,
+            q_tilde=q_tilde,
+            qdot_tilde=qdot_tilde,
+            delta=delta,
+            rho=rho,
+            rho_dot=rho_dot,
+            chi_hat=chi_hat,
+        )

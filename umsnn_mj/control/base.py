@@ -133,8 +133,9 @@ def build_params(cls: type, values: dict, *, prefix: str = "law"):
     kw = {}
     for k, v in values.items():
         if k not in names:
-            raise ConfigError(f"{prefix}.{k}: unknown parameter of law {cls.label()}; "
-                              f"allowed {', '.join(names) or '(none)'}")
+            raise ConfigError(
+                f"{prefix}.{k}: unknown parameter of law {cls.label()}; allowed {', '.join(names) or '(none)'}"
+            )
         kw[k] = _coerce(v, hints[k], f"{prefix}.{k}")
     try:
         return P(**kw)
@@ -148,18 +149,30 @@ def check_diagnostics_keys(cls: type) -> None:
     """Every declared diagnostics key is a ``"/topic/field"`` of the log schema."""
     from umsnn_mj.log.schema import TOPICS
 
-    allowed = [f"{tp}/{f}" for tp, fields in TOPICS.items() for f in fields
-               if tp not in ("/state", "/reference", "/disturbance")
-               and (tp, f) not in (("/control", "tau"), ("/control", "tau_applied"), ("/nn", "chi"))]
+    allowed = [
+        f"{tp}/{f}"
+        for tp, fields in TOPICS.items()
+        for f in fields
+        if tp not in ("/state", "/reference", "/disturbance")
+        and (tp, f) not in (("/control", "tau"), ("/control", "tau_applied"), ("/nn", "chi"))
+    ]
     allowed += ["rho", "rho_dot"]
     for key in cls.diagnostics_keys:
         if key not in allowed:
-            raise ConfigError(f"law {cls.label()}: diagnostics key {key!r} is not a log field; "
-                              f"allowed {', '.join(allowed)}")
+            raise ConfigError(
+                f"law {cls.label()}: diagnostics key {key!r} is not a log field; allowed {', '.join(allowed)}"
+            )
 
 
-def check_controller(law, plant: str = "manipulator", *, preset: str = "default", n_states: int = 50,
-                     seed: int = 0, params: dict | None = None) -> dict:
+def check_controller(
+    law,
+    plant: str = "manipulator",
+    *,
+    preset: str = "default",
+    n_states: int = 50,
+    seed: int = 0,
+    params: dict | None = None,
+) -> dict:
     """Check a law against the interface, on ``n_states`` seeded random states of ``plant``.
 
     ``law`` is a Controller subclass or anything :func:`umsnn_mj.control.registry.resolve_law`
@@ -177,8 +190,7 @@ def check_controller(law, plant: str = "manipulator", *, preset: str = "default"
     spec = resolve_law(law)
     cls = spec.cls
     pl = get_plant(plant)
-    cfg = dataclasses.replace(get_preset(plant, preset), law=spec.spec,
-                              law_params=dict(params or {}))
+    cfg = dataclasses.replace(get_preset(plant, preset), law=spec.spec, law_params=dict(params or {}))
     ctrl = spec.make(cfg)
     nominal = pl.nominal(cfg)
     rng = np.random.default_rng(seed)
@@ -191,13 +203,11 @@ def check_controller(law, plant: str = "manipulator", *, preset: str = "default"
         for k, s in enumerate(states):
             tau = ctrl.step(k * dt, s[0:2].copy(), s[2:4].copy(), Reference(s[4:10].copy()))
             if not isinstance(tau, (float, int, np.floating, np.integer)) or not np.isfinite(tau):
-                raise ConfigError(f"law {cls.label()}: step returned {tau!r} at state {k}; "
-                                  f"a finite float is required")
+                raise ConfigError(f"law {cls.label()}: step returned {tau!r} at state {k}; a finite float is required")
             diag = ctrl.diagnostics()
             for key, v in diag.items():
                 if key not in cls.diagnostics_keys:
-                    raise ConfigError(f"law {cls.label()}: diagnostics key {key!r} not declared "
-                                      f"in diagnostics_keys")
+                    raise ConfigError(f"law {cls.label()}: diagnostics key {key!r} not declared in diagnostics_keys")
                 if not key.startswith("/"):
                     size = 2  # rho, rho_dot
                 else:
@@ -205,8 +215,9 @@ def check_controller(law, plant: str = "manipulator", *, preset: str = "default"
                     size = TOPICS[tp][f]
                     size = len(nominal.alpha) if size == "alpha" else size
                 if np.size(v) != size:
-                    raise ConfigError(f"law {cls.label()}: diagnostics {key} has {np.size(v)} "
-                                      f"values, the log field {size}")
+                    raise ConfigError(
+                        f"law {cls.label()}: diagnostics {key} has {np.size(v)} values, the log field {size}"
+                    )
             taus.append(float(tau))
         return np.array(taus)
 
@@ -214,8 +225,10 @@ def check_controller(law, plant: str = "manipulator", *, preset: str = "default"
     b = roll()
     if not np.array_equal(a, b):
         k = int(np.nonzero(a != b)[0][0])
-        raise ConfigError(f"law {cls.label()}: after reset() the same states give other torques "
-                          f"(first at state {k}): keep the law's state in the law and start it in reset")
+        raise ConfigError(
+            f"law {cls.label()}: after reset() the same states give other torques "
+            f"(first at state {k}): keep the law's state in the law and start it in reset"
+        )
     out = {"law": cls.label(), "plant": plant, "states": n_states, "compiled": False}
     if ctrl.compiled() is not None:
         from umsnn_mj.sim.runner import simulate as run
@@ -226,8 +239,9 @@ def check_controller(law, plant: str = "manipulator", *, preset: str = "default"
         for tp in ("/state", "/control"):
             for f, v in fast.topics[tp].items():
                 if not np.array_equal(v, slow.topics[tp][f], equal_nan=True):
-                    raise ConfigError(f"law {cls.label()}: its compiled step and its readable step "
-                                      f"disagree on {tp} {f}")
+                    raise ConfigError(
+                        f"law {cls.label()}: its compiled step and its readable step disagree on {tp} {f}"
+                    )
         out["compiled"] = True
     return out
 
@@ -243,7 +257,9 @@ def check_law_cli(law: str, *, plant: str, overrides=()) -> int:
             raise ConfigError(f"--set {k}: check-law takes the law's parameters only (law.<name>)")
         params[k[4:]] = v
     out = check_controller(law, plant, params=params)
-    print(f"{out['law']} on {plant}: interface ok; finite torques on {out['states']} random states; "
-          f"same torques after reset" + ("; compiled step == readable step" if out["compiled"] else
-                                         "; no compiled step (the loop calls its step)"))
+    print(
+        f"{out['law']} on {plant}: interface ok; finite torques on {out['states']} random states; "
+        f"same torques after reset"
+        + ("; compiled step == readable step" if out["compiled"] else "; no compiled step (the loop calls its step)")
+    )
     return 0

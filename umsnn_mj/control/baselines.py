@@ -30,7 +30,9 @@ class BaselineConfig:
 
     kp: float = 100.0  # 1/s^2 (computed torque) or N m/rad (PD)
     kd: float = 20.0  # 1/s (computed torque) or N m s/rad (PD)
-    stick_speed: float = 0.0  # rad/s or m/s; > 0: computed torque holds the passive joint stuck below it while friction can
+    stick_speed: float = (
+        0.0  # rad/s or m/s; > 0: computed torque holds the passive joint stuck below it while friction can
+    )
 
     def __post_init__(self) -> None:
         for name in ("kp", "kd", "stick_speed"):
@@ -48,6 +50,18 @@ def computed_torque(q, qd, q_tilde, qdot_tilde, qddot_d, gains: BaselineConfig, 
     """Collocated partial feedback linearisation on the nominal model ``nominal``
     (:class:`umsnn_mj.plants.NominalModel`), stick/slip-aware with ``stick_speed`` > 0
     (:func:`umsnn_mj.control.equations.ct_torque`)."""
-    return float(eq.ct_torque(nominal.plant.code, np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                              float(q_tilde[0]), float(qdot_tilde[0]), float(qddot_d[0]), gains.kp,
-                              gains.kd, gains.stick_speed, nominal.packed, np.zeros(8)))
+    return float(
+        eq.ct_torque(
+            nominal.plant.code,
+            np.asarray(q, dtype=float),
+            np.asarray(qd, dtype=float),
+            float(q_tilde[0]),
+            float(qdot_tilde[0]),
+            float(qddot_d[0]),
+            gains.kp,
+            gains.kd,
+            gains.stick_speed,
+            nominal.packed,
+            np.zeros(8),
+        )
+    )

@@ -16,11 +16,49 @@ import numpy as np
 from umsnn_mj.plants import manipulator as _arm
 from umsnn_mj.plants import vibro_cart as _cart
 
-(G_THEOREM, G_LC, G_LN, G_K1, G_K2, G_K3, G_GAMMA_P, G_GAMMA, G_BETA_M, G_RHO, G_ETA_R,
- G_UPSILON, G_BETA, G_N, G_TANH, G_EPS, G_MU0, G_MU_DECAY, G_WN, G_PROJ, G_WIDTH, G_YSIGN,
- G_GMODEL, G_USE_ALPHA, G_USE_NN, G_USE_TAU_N, G_USE_ETA, G_USE_XI, G_USE_ZETA, G_DT, G_PLANT,
- G_TAU_MAX, G_DIST, G_STATE_MAX, G_TAU_N_MAX, G_ETA_EXACT, G_ETA_LEAK, G_ETA_EMOD, G_ETA_MAX,
- G_ETA_DZ, G_WRAP_QN) = range(41)
+(
+    G_THEOREM,
+    G_LC,
+    G_LN,
+    G_K1,
+    G_K2,
+    G_K3,
+    G_GAMMA_P,
+    G_GAMMA,
+    G_BETA_M,
+    G_RHO,
+    G_ETA_R,
+    G_UPSILON,
+    G_BETA,
+    G_N,
+    G_TANH,
+    G_EPS,
+    G_MU0,
+    G_MU_DECAY,
+    G_WN,
+    G_PROJ,
+    G_WIDTH,
+    G_YSIGN,
+    G_GMODEL,
+    G_USE_ALPHA,
+    G_USE_NN,
+    G_USE_TAU_N,
+    G_USE_ETA,
+    G_USE_XI,
+    G_USE_ZETA,
+    G_DT,
+    G_PLANT,
+    G_TAU_MAX,
+    G_DIST,
+    G_STATE_MAX,
+    G_TAU_N_MAX,
+    G_ETA_EXACT,
+    G_ETA_LEAK,
+    G_ETA_EMOD,
+    G_ETA_MAX,
+    G_ETA_DZ,
+    G_WRAP_QN,
+) = range(41)
 N_GAINS = 41
 PROJ = {"off": 0, "proof": 1, "printed": 2}
 BALL_RTOL = 1e-9  # relative tolerance of "tr(W^T W) = W_N" in the projection's case test
@@ -304,10 +342,10 @@ def law_step(t, y, ref, g, centres, zmap, st, w, out):
     nk = centres.shape[0]
     q, qd, qt, qdt = w[0:2], w[2:4], w[4:6], w[6:8]
     rho, rhod, delta = w[8:10], w[10:12], w[12:14]
-    Y = w[22:22 + na]
-    phi = w[22 + na:22 + na + nk]
-    zs = w[22 + na + nk:32 + na + nk]
-    dw = w[49 + na + nk:49 + 2 * na + 2 * nk]  # the derivatives of alpha_hat, then of W_hat
+    Y = w[22 : 22 + na]
+    phi = w[22 + na : 22 + na + nk]
+    zs = w[22 + na + nk : 32 + na + nk]
+    dw = w[49 + na + nk : 49 + 2 * na + 2 * nk]  # the derivatives of alpha_hat, then of W_hat
     for i in range(2):
         q[i] = y[i]
         qd[i] = y[2 + i]
@@ -315,9 +353,9 @@ def law_step(t, y, ref, g, centres, zmap, st, w, out):
     dc, dn = delta[0], delta[1]
     regressor(plant, q, qd, rho, rhod, g[G_GMODEL], g[G_YSIGN], Y)
     eta, kappa = st[0], st[1]
-    ah = st[2:2 + na]
-    anchor = st[2 + na:2 + 2 * na]
-    W = st[2 + 2 * na:2 + 2 * na + nk]
+    ah = st[2 : 2 + na]
+    anchor = st[2 + na : 2 + 2 * na]
+    W = st[2 + 2 * na : 2 + 2 * na + nk]
     x = xi(g, dc)
     tc = tau_c(g, Y, ah, dc, x)
     tn = tau_n(g, dc, dn, eta)
@@ -328,7 +366,7 @@ def law_step(t, y, ref, g, centres, zmap, st, w, out):
     d_kappa = kappa_dot(g, dn, t)
     alpha_step(g, ah, anchor, Y, dc, dw[0:na])
     if use_nn:
-        w_step(g, W, phi, dn, dw[na:na + nk])
+        w_step(g, W, phi, dn, dw[na : na + nk])
     st[0] = eta_new
     st[1] = kappa + g[G_DT] * d_kappa
     out[0], out[1], out[2], out[3], out[4] = tc + tn, tc, tn, x, chi_hat
@@ -337,6 +375,7 @@ def law_step(t, y, ref, g, centres, zmap, st, w, out):
 
 
 # --- the baselines (control.baselines), written once too ----------------------------------------
+
 
 @numba.njit(cache=True, nogil=True)
 def pd_torque(kp, kd, qt0, qdt0):

@@ -24,7 +24,17 @@ import numpy as np
 
 from umsnn_mj.control import equations as eq
 from umsnn_mj.control.equations import (  # noqa: F401  (the gains' layout, re-exported)
-    G_DIST, G_DT, G_LC, G_LN, G_PLANT, G_STATE_MAX, G_TAU_MAX, N_GAINS, pack_gains, work_size)
+    G_DIST,
+    G_DT,
+    G_LC,
+    G_LN,
+    G_PLANT,
+    G_STATE_MAX,
+    G_TAU_MAX,
+    N_GAINS,
+    pack_gains,
+    work_size,
+)
 from umsnn_mj.plants import manipulator as _arm
 from umsnn_mj.plants import vibro_cart as _cart
 
@@ -46,8 +56,9 @@ class CompiledLaw:
     bgains: np.ndarray
 
 
-def pack_loop(g: np.ndarray, *, dt: float, plant_code: int, tau_max: float, disturbance: bool,
-              state_max: float) -> np.ndarray:
+def pack_loop(
+    g: np.ndarray, *, dt: float, plant_code: int, tau_max: float, disturbance: bool, state_max: float
+) -> np.ndarray:
     """The loop's entries of the gains: control period, plant, torque and state bounds."""
     g[G_DT], g[G_PLANT], g[G_TAU_MAX], g[G_DIST] = dt, plant_code, tau_max, disturbance
     g[G_STATE_MAX] = state_max
@@ -141,14 +152,14 @@ def control_step(t, y, ytrue, ref, g, centres, zmap, st, p, r, w):
     plant = int(g[G_PLANT])
     na = 5 if plant == 0 else 4
     nk = centres.shape[0]
-    o = w[32 + na + nk:49 + na + nk]
+    o = w[32 + na + nk : 49 + na + nk]
     eq.law_step(t, y, ref, g, centres, zmap, st, w, o)
     tau = o[0]
     qt, qdt, delta, rho, rhod = o[5:7], o[7:9], o[9:11], o[11:13], o[13:15]
     _record_head(r, t, ytrue, ref, qt, qdt, delta, tau, o[1], o[2], o[3])
     for i in range(na):
         r[C_ALPHA + i] = st[2 + i]
-    r[C_ALPHA + na] = eq.w_norm(st[2 + 2 * na:2 + 2 * na + nk])
+    r[C_ALPHA + na] = eq.w_norm(st[2 + 2 * na : 2 + 2 * na + nk])
     r[C_ALPHA + 1 + na] = st[0]
     r[C_ALPHA + 2 + na] = st[1]
     _record_tail(r, na, _chi(plant, y[0:2], y[2:4], rho, rhod, p), o[4], g, p, t)
@@ -292,9 +303,39 @@ def apply_command(k, u, prow, pg, tbuf, lag, ctrl, act, qfrc, vadr, td0, td1):
 
 
 @numba.njit(cache=True, nogil=True)
-def run_chunk(k0, k1, dt_c, n_sub, mj_step, m_ptr, d_ptr, warnings, bad_qacc, qpos, qvel, qadr,
-              vadr, ctrl, act, qfrc, ref, g, centres, zmap, st, p, rec, w, pert, pg, mbuf, tbuf, lag, bg,
-              pn):
+def run_chunk(
+    k0,
+    k1,
+    dt_c,
+    n_sub,
+    mj_step,
+    m_ptr,
+    d_ptr,
+    warnings,
+    bad_qacc,
+    qpos,
+    qvel,
+    qadr,
+    vadr,
+    ctrl,
+    act,
+    qfrc,
+    ref,
+    g,
+    centres,
+    zmap,
+    st,
+    p,
+    rec,
+    w,
+    pert,
+    pg,
+    mbuf,
+    tbuf,
+    lag,
+    bg,
+    pn,
+):
     """Control steps k0 .. k1-1 with their physics, all compiled, without the GIL (a log
     writer thread runs meanwhile). ``ref``, ``rec`` and ``pert`` hold this chunk's rows
     (row j is step k0 + j); ``pg``, ``mbuf``, ``tbuf``, ``lag`` the perturbation channels

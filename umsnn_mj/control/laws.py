@@ -14,8 +14,8 @@ import numpy as np
 
 from umsnn_mj.control.adaptive import AdaptiveNNController, ControllerConfig
 from umsnn_mj.control.base import Controller
-from umsnn_mj.control.equations import w_norm
 from umsnn_mj.control.baselines import BaselineConfig, computed_torque, pd_torque
+from umsnn_mj.control.equations import w_norm
 
 _ERRORS = ("/errors/q_tilde", "/errors/qdot_tilde", "/errors/delta")
 
@@ -26,16 +26,28 @@ class AdaptiveNN(Controller):
     name = "adaptive-nn"
     Params = ControllerConfig
     config_section = "controller"
-    diagnostics_keys = _ERRORS + ("/control/tau_c", "/control/tau_n", "/control/xi",
-                                  "/adaptation/alpha_hat", "/adaptation/w_hat_norm",
-                                  "/adaptation/eta", "/adaptation/kappa", "/nn/chi_hat",
-                                  "rho", "rho_dot")
+    diagnostics_keys = _ERRORS + (
+        "/control/tau_c",
+        "/control/tau_n",
+        "/control/xi",
+        "/adaptation/alpha_hat",
+        "/adaptation/w_hat_norm",
+        "/adaptation/eta",
+        "/adaptation/kappa",
+        "/nn/chi_hat",
+        "rho",
+        "rho_dot",
+    )
 
     def reset(self, plant, config) -> None:
         super().reset(plant, config)
-        self.law = AdaptiveNNController(self.params, regressor=plant.regressor_c,
-                                        n_alpha=len(plant.alpha), dt=config.sim.control_period,
-                                        alpha_nominal=plant.alpha)
+        self.law = AdaptiveNNController(
+            self.params,
+            regressor=plant.regressor_c,
+            n_alpha=len(plant.alpha),
+            dt=config.sim.control_period,
+            alpha_nominal=plant.alpha,
+        )
         self._out = None
 
     def step(self, t, q, qdot, ref) -> float:
@@ -44,13 +56,21 @@ class AdaptiveNN(Controller):
 
     def diagnostics(self) -> dict:
         out, st = self._out, self.law.state
-        return {"/errors/q_tilde": out.q_tilde, "/errors/qdot_tilde": out.qdot_tilde,
-                "/errors/delta": out.delta, "/control/tau_c": out.tau_c,
-                "/control/tau_n": out.tau_n, "/control/xi": out.xi,
-                "/adaptation/alpha_hat": st.alpha_hat,
-                "/adaptation/w_hat_norm": w_norm(st.W_hat),
-                "/adaptation/eta": st.eta, "/adaptation/kappa": st.kappa,
-                "/nn/chi_hat": out.chi_hat, "rho": out.rho, "rho_dot": out.rho_dot}
+        return {
+            "/errors/q_tilde": out.q_tilde,
+            "/errors/qdot_tilde": out.qdot_tilde,
+            "/errors/delta": out.delta,
+            "/control/tau_c": out.tau_c,
+            "/control/tau_n": out.tau_n,
+            "/control/xi": out.xi,
+            "/adaptation/alpha_hat": st.alpha_hat,
+            "/adaptation/w_hat_norm": w_norm(st.W_hat),
+            "/adaptation/eta": st.eta,
+            "/adaptation/kappa": st.kappa,
+            "/nn/chi_hat": out.chi_hat,
+            "rho": out.rho,
+            "rho_dot": out.rho_dot,
+        }
 
     def compiled(self):
         from umsnn_mj.control import fast
@@ -58,10 +78,14 @@ class AdaptiveNN(Controller):
         if type(self).step is not AdaptiveNN.step:  # a subclass with a step of its own
             return None
         law = self.law
-        return fast.CompiledLaw(code=fast.LAW_CODE["adaptive-nn"], gains=fast.pack_gains(self.params),
-                                state=fast.pack_state(law), centres=law.centres,
-                                zmap=np.vstack((law.z_offset, law.z_scale)),
-                                bgains=np.zeros(3))
+        return fast.CompiledLaw(
+            code=fast.LAW_CODE["adaptive-nn"],
+            gains=fast.pack_gains(self.params),
+            state=fast.pack_state(law),
+            centres=law.centres,
+            zmap=np.vstack((law.z_offset, law.z_scale)),
+            bgains=np.zeros(3),
+        )
 
 
 class _Baseline(Controller):
@@ -85,8 +109,13 @@ class _Baseline(Controller):
         qdot_tilde = qdot - ref.qdot_d
         rho = ref.qdot_d - self.Lambda * q_tilde
         rho_dot = ref.qddot_d - self.Lambda * qdot_tilde
-        self._d = {"/errors/q_tilde": q_tilde, "/errors/qdot_tilde": qdot_tilde,
-                   "/errors/delta": qdot - rho, "rho": rho, "rho_dot": rho_dot}
+        self._d = {
+            "/errors/q_tilde": q_tilde,
+            "/errors/qdot_tilde": qdot_tilde,
+            "/errors/delta": qdot - rho,
+            "rho": rho,
+            "rho_dot": rho_dot,
+        }
         return self.torque(q, qdot, q_tilde, qdot_tilde, ref.qddot_d)
 
     def diagnostics(self) -> dict:
@@ -98,12 +127,16 @@ class _Baseline(Controller):
         if type(self) not in (PD, ComputedTorque):  # a subclass may change the torque
             return None
         g = fast.pack_gains(self.config.controller)
-        return fast.CompiledLaw(code=fast.LAW_CODE[self.name], gains=g,
-                                state=np.zeros(2 + 2 * len(self.plant.alpha) + self.config.controller.n_nodes),
-                                centres=np.zeros((self.config.controller.n_nodes, 10)),
-                                zmap=np.vstack((np.zeros(10), np.ones(10))),
-                                bgains=np.array([fast.LAW_CODE[self.name], self.params.kp,
-                                                 self.params.kd, self.params.stick_speed], dtype=float))
+        return fast.CompiledLaw(
+            code=fast.LAW_CODE[self.name],
+            gains=g,
+            state=np.zeros(2 + 2 * len(self.plant.alpha) + self.config.controller.n_nodes),
+            centres=np.zeros((self.config.controller.n_nodes, 10)),
+            zmap=np.vstack((np.zeros(10), np.ones(10))),
+            bgains=np.array(
+                [fast.LAW_CODE[self.name], self.params.kp, self.params.kd, self.params.stick_speed], dtype=float
+            ),
+        )
 
 
 class PD(_Baseline):

@@ -25,7 +25,7 @@ import importlib.util
 import os
 import sys
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 from umsnn_mj.errors import ConfigError
 
@@ -85,14 +85,16 @@ def resolve_law(law) -> LawSpec:
         _CLASSES[spec] = law
         return _spec(spec, law)
     if isinstance(law, Controller):
-        raise ConfigError(f"law {type(law).__name__}(...): pass the class, not an instance "
-                          f"(its parameters go in set={{'law.<name>': value}})")
+        raise ConfigError(
+            f"law {type(law).__name__}(...): pass the class, not an instance "
+            f"(its parameters go in set={{'law.<name>': value}})"
+        )
     if not isinstance(law, str) or not law.strip():
         raise ConfigError(f"law = {law!r}: allowed {allowed_text()}")
     return _resolve_str(law.strip())
 
 
-@lru_cache(maxsize=None)
+@cache
 def _entry_points() -> dict[str, str]:
     from importlib.metadata import entry_points
 
@@ -103,8 +105,7 @@ def _spec(spec: str, cls: type, *, builtin: bool = False) -> LawSpec:
     from umsnn_mj.control.base import Controller, check_diagnostics_keys
 
     if not (isinstance(cls, type) and issubclass(cls, Controller)):
-        raise ConfigError(f"law {spec!r}: {getattr(cls, '__name__', cls)!s} is not a subclass of "
-                          f"umsnn_mj.Controller")
+        raise ConfigError(f"law {spec!r}: {getattr(cls, '__name__', cls)!s} is not a subclass of umsnn_mj.Controller")
     if cls.Params is not None and not dataclasses.is_dataclass(cls.Params):
         raise ConfigError(f"law {spec!r}: {cls.__name__}.Params must be a dataclass")
     check_diagnostics_keys(cls)
@@ -147,10 +148,15 @@ def _attr(module, attr: str, law: str):
         if not hasattr(obj, part):
             from umsnn_mj.control.base import Controller
 
-            found = sorted(k for k, v in vars(module).items()
-                           if isinstance(v, type) and issubclass(v, Controller) and v is not Controller)
-            raise ConfigError(f"law {law!r}: no {attr} in {getattr(module, '__file__', module)}; "
-                              f"Controller subclasses there: {', '.join(found) or '(none)'}")
+            found = sorted(
+                k
+                for k, v in vars(module).items()
+                if isinstance(v, type) and issubclass(v, Controller) and v is not Controller
+            )
+            raise ConfigError(
+                f"law {law!r}: no {attr} in {getattr(module, '__file__', module)}; "
+                f"Controller subclasses there: {', '.join(found) or '(none)'}"
+            )
         obj = getattr(obj, part)
     return obj
 
@@ -161,7 +167,7 @@ def _load_file_attr(path: str, attr: str, law: str):
     return _attr(_load_file(path, os.path.getmtime(path)), attr, law)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_file(path: str, mtime: float):
     """Import a law's file once per (path, modification time), under a name of its own."""
     name = "umsnn_mj_user_law_" + hashlib.sha1(path.encode()).hexdigest()[:12]
@@ -188,6 +194,8 @@ def laws_cli() -> int:
     print(f"installed (entry-point group {ENTRY_POINT_GROUP}):" + ("" if eps else " none"))
     for name, target in sorted(eps.items()):
         print(f"  {name:<18} {target}")
-    print("your own: --law path/to/file.py:Class or --law package.module:Class "
-          "(a umsnn_mj.Controller subclass; see examples/laws/)")
+    print(
+        "your own: --law path/to/file.py:Class or --law package.module:Class "
+        "(a umsnn_mj.Controller subclass; see examples/laws/)"
+    )
     return 0

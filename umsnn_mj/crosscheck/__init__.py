@@ -89,20 +89,54 @@ from umsnn_mj.plants import get_plant
 
 __all__ = [
     # the command and its table
-    "crosscheck_cli", "run_checks", "format_table", "write_json",
+    "crosscheck_cli",
+    "run_checks",
+    "format_table",
+    "write_json",
     # random states
-    "check_random_states", "MIN_STATES", "TOL_TERMS", "REASON_TERMS", "PASSIVE_TERMS",
+    "check_random_states",
+    "MIN_STATES",
+    "TOL_TERMS",
+    "REASON_TERMS",
+    "PASSIVE_TERMS",
     # trajectories
-    "check_trajectories", "integrate_stick_slip", "DEFAULT_DTS", "ORDER_FLOOR", "ORDER_WHAT",
-    "TRAJ_CASES", "TRAJ_TORQUE", "TOL_TRAJ_SMOOTH", "REASON_TRAJ_SMOOTH", "MIN_ORDER_SMOOTH",
-    "REASON_ORDER", "TOL_TRAJ_HELD_PER_DT", "REASON_TRAJ_HELD", "MIN_ORDER_HELD",
-    "TOL_TRAJ_FRICTION", "REASON_TRAJ_FRICTION", "TOL_TRAJ_FRICTION_STIFF_PER_TC",
+    "check_trajectories",
+    "integrate_stick_slip",
+    "DEFAULT_DTS",
+    "ORDER_FLOOR",
+    "ORDER_WHAT",
+    "TRAJ_CASES",
+    "TRAJ_TORQUE",
+    "TOL_TRAJ_SMOOTH",
+    "REASON_TRAJ_SMOOTH",
+    "MIN_ORDER_SMOOTH",
+    "REASON_ORDER",
+    "TOL_TRAJ_HELD_PER_DT",
+    "REASON_TRAJ_HELD",
+    "MIN_ORDER_HELD",
+    "TOL_TRAJ_FRICTION",
+    "REASON_TRAJ_FRICTION",
+    "TOL_TRAJ_FRICTION_STIFF_PER_TC",
     "REASON_TRAJ_FRICTION_STIFF",
     # the cart's friction
-    "check_cart_friction", "PendulumMotion", "ReferenceMotion", "cart_motions",
-    "analytic_stick_slip_cart", "simulate_prescribed_cart", "CART_SETTINGS", "CART_CHECKED",
-    "SS_STEP", "KP", "KD", "TOL_DRIFT", "REASON_DRIFT", "TOL_TRAVEL_REL", "REASON_TRAVEL",
-    "REASON_EXCURSION", "TOL_CYCLE_REL", "REASON_CYCLE",
+    "check_cart_friction",
+    "PendulumMotion",
+    "ReferenceMotion",
+    "cart_motions",
+    "analytic_stick_slip_cart",
+    "simulate_prescribed_cart",
+    "CART_SETTINGS",
+    "CART_CHECKED",
+    "SS_STEP",
+    "KP",
+    "KD",
+    "TOL_DRIFT",
+    "REASON_DRIFT",
+    "TOL_TRAVEL_REL",
+    "REASON_TRAVEL",
+    "REASON_EXCURSION",
+    "TOL_CYCLE_REL",
+    "REASON_CYCLE",
 ]
 
 
@@ -114,8 +148,7 @@ def run_checks(*, plants, n_states: int = 200, seed: int = 0, fast: bool = False
         get_plant(name)  # ConfigError naming the allowed plants
         results.append(check_random_states(name, n_states=n_states, seed=seed))
         if fast:
-            results.append(check_trajectories(name, duration=1.6, dts=(2e-2, 1e-2, 5e-3, 2.5e-3),
-                                              report_times=(1.0,)))
+            results.append(check_trajectories(name, duration=1.6, dts=(2e-2, 1e-2, 5e-3, 2.5e-3), report_times=(1.0,)))
         else:
             results.append(check_trajectories(name))
         if name == "vibro-cart":
@@ -145,7 +178,8 @@ def format_table(results: list[dict]) -> str:
             status = "info" if r["tol"] == float("inf") else ("pass" if r["passed"] else "FAIL")
             lines.append(
                 f"{r['check']:<14} {r['case']:<44} {_fmt(r['error']):>9} {r['bound']:2} "
-                f"{_fmt(r['tol']):>9} {status:4} [{key}] {r['what']}")
+                f"{_fmt(r['tol']):>9} {status:4} [{key}] {r['what']}"
+            )
         lines.append("")
     lines.append("Tolerance reasons:")
     for text, key in reasons.items():
@@ -186,18 +220,22 @@ def write_json(path, payload) -> None:
         raise
 
 
-def crosscheck_cli(*, plants, json_path=None, n_states: int = 200, seed: int = 0,
-                   fast: bool = False) -> int:
+def crosscheck_cli(*, plants, json_path=None, n_states: int = 200, seed: int = 0, fast: bool = False) -> int:
     """``umsnn-mj crosscheck``: print the table, write JSON if asked, 0 or ToleranceError."""
     n_states = validate_n_states(n_states)
     plants = list(plants)
     results = run_checks(plants=plants, n_states=n_states, seed=seed, fast=fast)
     print(format_table(results))
-    failed = [f"{res['plant']} {r['check']} ({r['case']}): {_fmt(r['error'])} vs {_fmt(r['tol'])}"
-              for res in results for r in res["rows"] if not r["passed"]]
+    failed = [
+        f"{res['plant']} {r['check']} ({r['case']}): {_fmt(r['error'])} vs {_fmt(r['tol'])}"
+        for res in results
+        for r in res["rows"]
+        if not r["passed"]
+    ]
     if json_path is not None:
-        write_json(json_path, {"plants": plants, "n_states": n_states, "seed": seed,
-                               "passed": not failed, "results": results})
+        write_json(
+            json_path, {"plants": plants, "n_states": n_states, "seed": seed, "passed": not failed, "results": results}
+        )
     if failed:
         more = f" (+{len(failed) - 1} more)" if len(failed) > 1 else ""
         raise ToleranceError(f"tolerance exceeded: {failed[0]}{more}")

@@ -13,8 +13,17 @@ def row(check, case, what, error, tol, *, unit="", reason="", lower_bound=False,
     """One table row; ``lower_bound`` means the figure must be >= tol (an observed order)."""
     error = float(error)
     passed = bool(np.isfinite(error) and (error >= tol if lower_bound else error <= tol))
-    r = dict(check=check, case=case, what=what, error=error, tol=float(tol), unit=unit,
-             bound=">=" if lower_bound else "<=", passed=passed, reason=reason)
+    r = dict(
+        check=check,
+        case=case,
+        what=what,
+        error=error,
+        tol=float(tol),
+        unit=unit,
+        bound=">=" if lower_bound else "<=",
+        passed=passed,
+        reason=reason,
+    )
     r.update(extra)
     return r
 
@@ -33,4 +42,3 @@ def unmodelled_inertia(plant: str, model) -> np.ndarray:
         return np.zeros((2, 2))
     bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "pendulum")
     return np.diag([float(model.body_inertia[bid][1]), 0.0])  # hinge axis is -y
-

@@ -135,8 +135,9 @@ class ReferenceMotion(_Motion):
 SS_STEP = 2e-5  # s, grid of the stick-slip reference (the cart runner's step); error O(h^2)
 
 
-def analytic_stick_slip_cart(motion, p: VibroCartParams, duration: float, *,
-                             normal: str = "contact", step: float = SS_STEP) -> dict:
+def analytic_stick_slip_cart(
+    motion, p: VibroCartParams, duration: float, *, normal: str = "contact", step: float = SS_STEP
+) -> dict:
     """The cart row of eq (52) with dry friction, theta(t) prescribed: the package's one
     stick-slip integrator (:mod:`umsnn_mj.plants.stick_slip`, the one that builds x_d).
 
@@ -151,8 +152,7 @@ def analytic_stick_slip_cart(motion, p: VibroCartParams, duration: float, *,
     n = int(round(duration / step))
     t = np.arange(n + 1) * (duration / n)
     th, thd, thdd = motion.sample(t)
-    x, _, _, slips = stick_slip.integrate(t, th, thd, thdd, p,
-                                          normal="dynamic" if normal == "contact" else "static")
+    x, _, _, slips = stick_slip.integrate(t, th, thd, thdd, p, normal="dynamic" if normal == "contact" else "static")
     return {"x_end": float(x[-1]), "x_max": float(np.abs(x).max()), "slips": slips, "t": t, "x": x}
 
 
@@ -167,9 +167,17 @@ CART_SETTINGS = (
 KP, KD = 1e4, 2e2  # 1/s^2, 1/s: computed-torque gains (critically damped, 100 rad/s)
 
 
-def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, cone=None,
-                             noslip_iterations=None, timestep=None, settle: float = 0.3,
-                             model_options: dict | None = None) -> dict:
+def simulate_prescribed_cart(
+    motion,
+    p: VibroCartParams,
+    duration: float,
+    *,
+    cone=None,
+    noslip_iterations=None,
+    timestep=None,
+    settle: float = 0.3,
+    model_options: dict | None = None,
+) -> dict:
     """MuJoCo cart whose pendulum follows ``motion`` (``motion.sample(t)`` on the step grid) by a
     stiff computed-torque law.
 
@@ -182,8 +190,7 @@ def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, con
     import mujoco
 
     pl = get_plant("vibro-cart")
-    model = pl.load_model(p, timestep=timestep, cone=cone, noslip_iterations=noslip_iterations,
-                          **(model_options or {}))
+    model = pl.load_model(p, timestep=timestep, cone=cone, noslip_iterations=noslip_iterations, **(model_options or {}))
     data = mujoco.MjData(model)
     (qth, qx), (vth, vx) = pl.addresses(model)
     dt = model.opt.timestep
@@ -212,8 +219,14 @@ def simulate_prescribed_cart(motion, p: VibroCartParams, duration: float, *, con
         mujoco.mj_step(model, data)
         xs[k + 1] = data.qpos[qx] - x0
         track = max(track, abs(th_r[k + 1] - data.qpos[qth]))
-    return {"x_end": float(xs[-1]), "x_max": float(np.abs(xs).max()), "track_err": track,
-            "timestep": dt, "t": np.arange(n + 1) * dt, "x": xs}
+    return {
+        "x_end": float(xs[-1]),
+        "x_max": float(np.abs(xs).max()),
+        "track_err": track,
+        "timestep": dt,
+        "t": np.arange(n + 1) * dt,
+        "x": xs,
+    }
 
 
 def _normal_reading(friction_model: str) -> str:
@@ -253,16 +266,33 @@ def _default_cycle_rows(p: VibroCartParams, settings, timestep, models: dict) ->
             continue
         normal = _normal_reading(fm)
         ref = analytic_stick_slip_cart(cyc, p, period, normal=normal)
-        r = simulate_prescribed_cart(cyc, dataclasses.replace(p, friction_model=fm), period,
-                                     cone=cone, noslip_iterations=noslip, timestep=timestep)
+        r = simulate_prescribed_cart(
+            cyc,
+            dataclasses.replace(p, friction_model=fm),
+            period,
+            cone=cone,
+            noslip_iterations=noslip,
+            timestep=timestep,
+        )
         rel = r["x_end"] / ref["x_end"] - 1.0
         models[label]["default cycle"] = {
-            "x_end": r["x_end"], "analytic_x_end": ref["x_end"], "slips": ref["slips"],
-            "rel_diff_vs_analytic": rel, "track_err": r["track_err"]}
-        rows.append(row("cart travel", f"{label}, default theta_d",
-                        f"one {period:g} s cycle: x {r['x_end']:+.5f} m vs stick-slip N {normal} "
-                        f"{ref['x_end']:+.5f} m (relative)", abs(rel), TOL_CYCLE_REL,
-                        reason=REASON_CYCLE))
+            "x_end": r["x_end"],
+            "analytic_x_end": ref["x_end"],
+            "slips": ref["slips"],
+            "rel_diff_vs_analytic": rel,
+            "track_err": r["track_err"],
+        }
+        rows.append(
+            row(
+                "cart travel",
+                f"{label}, default theta_d",
+                f"one {period:g} s cycle: x {r['x_end']:+.5f} m vs stick-slip N {normal} "
+                f"{ref['x_end']:+.5f} m (relative)",
+                abs(rel),
+                TOL_CYCLE_REL,
+                reason=REASON_CYCLE,
+            )
+        )
     return rows
 
 
@@ -276,17 +306,21 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
     p = VibroCartParams()
     motions = cart_motions(p)
     rows = []
-    details = {"duration": duration, "limit_N": p.coulomb_force, "gains": [KP, KD], "motions": {},
-               "models": {}}
+    details = {"duration": duration, "limit_N": p.coulomb_force, "gains": [KP, KD], "motions": {}, "models": {}}
     ts = np.linspace(0.0, duration, 20001)
     for mname, motion in motions.items():
         sampled = motion.sample(ts)
         Pmax = float(np.abs(vibro_cart.drive_force(*sampled, p)).max())
         Nmin = float(vibro_cart.normal_force(*sampled, p).min())
-        details["motions"][mname] = {"Q": motion.Q, "w": motion.w, "beta": motion.beta,
-                                     "ramp": motion.ramp, "max_drive_N": Pmax,
-                                     "max_drive_over_limit": Pmax / p.coulomb_force,
-                                     "min_normal_N": Nmin}
+        details["motions"][mname] = {
+            "Q": motion.Q,
+            "w": motion.w,
+            "beta": motion.beta,
+            "ramp": motion.ramp,
+            "max_drive_N": Pmax,
+            "max_drive_over_limit": Pmax / p.coulomb_force,
+            "min_normal_N": Nmin,
+        }
     sub_ratio = details["motions"]["sub-threshold"]["max_drive_over_limit"]
     sup_ratio = details["motions"]["supra-threshold"]["max_drive_over_limit"]
     analytic = {}
@@ -295,50 +329,83 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
             r = analytic_stick_slip_cart(motion, p, duration, normal=normal)
             analytic[(normal, mname)] = r
             details["models"].setdefault(f"analytic stick-slip, N {normal}", {})[mname] = {
-                "x_end": r["x_end"], "x_max": r["x_max"], "slips": r["slips"]}
+                "x_end": r["x_end"],
+                "x_max": r["x_max"],
+                "slips": r["slips"],
+            }
     for label, fm, cone, noslip in settings:
         pp = dataclasses.replace(p, friction_model=fm)
         normal = _normal_reading(fm)
         res = {}
         for mname, motion in motions.items():
-            r = simulate_prescribed_cart(motion, pp, duration, cone=cone,
-                                         noslip_iterations=noslip, timestep=timestep)
+            r = simulate_prescribed_cart(motion, pp, duration, cone=cone, noslip_iterations=noslip, timestep=timestep)
             ref = analytic[(normal, mname)]
-            res[mname] = {"x_end": r["x_end"], "x_max": r["x_max"],
-                          "drift": _drift(r["t"], r["x"], 2 * np.pi / motion.w, motion.ramp),
-                          "track_err": r["track_err"], "timestep": r["timestep"],
-                          "analytic_x_end": ref["x_end"],
-                          "diff_vs_analytic": r["x_end"] - ref["x_end"]}
+            res[mname] = {
+                "x_end": r["x_end"],
+                "x_max": r["x_max"],
+                "drift": _drift(r["t"], r["x"], 2 * np.pi / motion.w, motion.ramp),
+                "track_err": r["track_err"],
+                "timestep": r["timestep"],
+                "analytic_x_end": ref["x_end"],
+                "diff_vs_analytic": r["x_end"] - ref["x_end"],
+            }
         details["models"][label] = res
         sub, sup = res["sub-threshold"], res["supra-threshold"]
         checked = label in CART_CHECKED
         info = "reported for comparison (not a default)"
-        rows.append(row("cart creep", label,
-                        f"drift of the cycle mean of x, drive <= {sub_ratio:.2f} limit",
-                        abs(sub["drift"]), TOL_DRIFT if checked else float("inf"), unit="m",
-                        reason=REASON_DRIFT if checked else info))
-        rows.append(row("cart excursion", label,
-                        f"max|x| over {duration:g} s, x({duration:g} s) = {sub['x_end']:+.2e} m",
-                        sub["x_max"], CART_CHECKED.get(label, float("inf")), unit="m",
-                        reason=REASON_EXCURSION if checked else info))
+        rows.append(
+            row(
+                "cart creep",
+                label,
+                f"drift of the cycle mean of x, drive <= {sub_ratio:.2f} limit",
+                abs(sub["drift"]),
+                TOL_DRIFT if checked else float("inf"),
+                unit="m",
+                reason=REASON_DRIFT if checked else info,
+            )
+        )
+        rows.append(
+            row(
+                "cart excursion",
+                label,
+                f"max|x| over {duration:g} s, x({duration:g} s) = {sub['x_end']:+.2e} m",
+                sub["x_max"],
+                CART_CHECKED.get(label, float("inf")),
+                unit="m",
+                reason=REASON_EXCURSION if checked else info,
+            )
+        )
         ref = analytic[(normal, "supra-threshold")]["x_end"]
         tol = TOL_TRAVEL_REL * abs(ref) + 1e-5
-        rows.append(row("cart travel", label,
-                        f"x(T) {sup['x_end']:+.5f} m vs stick-slip N {normal} {ref:+.5f} m "
-                        f"(drive {sup_ratio:.2f} limit)",
-                        abs(sup["x_end"] - ref), tol if checked else float("inf"), unit="m",
-                        reason=REASON_TRAVEL if checked else info))
+        rows.append(
+            row(
+                "cart travel",
+                label,
+                f"x(T) {sup['x_end']:+.5f} m vs stick-slip N {normal} {ref:+.5f} m (drive {sup_ratio:.2f} limit)",
+                abs(sup["x_end"] - ref),
+                tol if checked else float("inf"),
+                unit="m",
+                reason=REASON_TRAVEL if checked else info,
+            )
+        )
     rows += _default_cycle_rows(p, settings, timestep, details["models"])
     a_c = analytic[("contact", "supra-threshold")]["x_end"]
     a_k = analytic[("constant", "supra-threshold")]["x_end"]
     details["analytic_contact_minus_constant"] = a_c - a_k
     for normal in ("contact", "constant"):
         r = analytic[(normal, "sub-threshold")]
-        rows.append(row("cart creep", f"analytic stick-slip, N {normal}",
-                        "max|x| (drive below mu N: must stay 0)", r["x_max"], 1e-12, unit="m",
-                        reason="the stick-slip model sticks exactly below the limit"))
+        rows.append(
+            row(
+                "cart creep",
+                f"analytic stick-slip, N {normal}",
+                "max|x| (drive below mu N: must stay 0)",
+                r["x_max"],
+                1e-12,
+                unit="m",
+                reason="the stick-slip model sticks exactly below the limit",
+            )
+        )
     return {"plant": "vibro-cart", "check": "cart_friction", "rows": rows, "details": details}
-
 
 
 # --- the arm's passive joint: the friction law MuJoCo applies ----------------------------------
@@ -352,8 +419,7 @@ def check_cart_friction(*, duration: float = 5.0, settings=CART_SETTINGS, timest
 ARM_FRICTION_EPS = np.logspace(-8, -1, 57)  # rad/s, the tanh widths tried (8 per decade)
 
 
-def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool, timestep: float,
-                      states: bool = False):
+def _arm_friction_run(p, *, duration: float, elbow_torque, shoulder, dist: bool, timestep: float, states: bool = False):
     """Step the arm with the shoulder held on ``shoulder(t)`` (a stiff PD on qfrc_applied) and
     ``elbow_torque(t)`` applied at the elbow (plus -tau_d2 when ``dist``); returns t, v2 and the
     elbow's constraint force (qfrc_constraint[1]) after each step, and with ``states`` also
@@ -391,8 +457,13 @@ def fit_friction_law(v, f, c: float, eps_grid=ARM_FRICTION_EPS) -> dict:
     rms_sgn = float(np.sqrt(np.mean((f + c * np.sign(v)) ** 2)))
     rms = np.array([np.sqrt(np.mean((f + c * np.tanh(v / e)) ** 2)) for e in eps_grid])
     i = int(np.argmin(rms))
-    return {"rms_sgn": rms_sgn, "rms_none": float(np.sqrt(np.mean(f**2))), "eps_best": float(eps_grid[i]),
-            "rms_tanh_best": float(rms[i]), "rms_tanh": dict(zip(map(float, eps_grid), map(float, rms)))}
+    return {
+        "rms_sgn": rms_sgn,
+        "rms_none": float(np.sqrt(np.mean(f**2))),
+        "eps_best": float(eps_grid[i]),
+        "rms_tanh_best": float(rms[i]),
+        "rms_tanh": dict(zip(map(float, eps_grid), map(float, rms))),
+    }
 
 
 def passive_joint_friction(*, duration: float = 40.0, timestep: float = 1e-3) -> dict:
@@ -420,20 +491,30 @@ def passive_joint_friction(*, duration: float = 40.0, timestep: float = 1e-3) ->
         "sticking": dict(elbow_torque=lambda t: 0.015 * math.sin(0.5 * t), shoulder=hold, dist=False),
         "reference": dict(elbow_torque=lambda t: 0.0, shoulder=lambda t: _q1d(t, 0.0, ref_c), dist=True),
     }
-    out = {"c2": p.c2, "timestep": timestep, "duration": duration, "motions": {
-        "reversal": "shoulder held at 0, 0.1 sin(0.5 t) N m at the elbow",
-        "sticking": "shoulder held at 0, 0.015 sin(0.5 t) N m at the elbow",
-        "reference": "shoulder on q1d (ramp 3 s from 0), tau_d2 at the elbow, no elbow control"}}
+    out = {
+        "c2": p.c2,
+        "timestep": timestep,
+        "duration": duration,
+        "motions": {
+            "reversal": "shoulder held at 0, 0.1 sin(0.5 t) N m at the elbow",
+            "sticking": "shoulder held at 0, 0.015 sin(0.5 t) N m at the elbow",
+            "reference": "shoulder on q1d (ramp 3 s from 0), tau_d2 at the elbow, no elbow control",
+        },
+    }
     for name, kw in motions.items():
         t, v, f = _arm_friction_run(p, duration=duration, timestep=timestep, **kw)
         fit = fit_friction_law(v, f, p.c2)
         band = np.abs(f) < 0.5 * p.c2
         fit.update(
-            max_abs_f=float(np.abs(f).max()), frac_unsaturated=float(np.mean(np.abs(f) < 0.99 * p.c2)),
+            max_abs_f=float(np.abs(f).max()),
+            frac_unsaturated=float(np.mean(np.abs(f) < 0.99 * p.c2)),
             band_max_abs_v=float(np.abs(v[band]).max()) if band.any() else None,
             eps_slope_median=float(np.median(p.c2 * np.abs(v[band]) / np.maximum(np.abs(f[band]), 1e-12)))
-            if band.any() else None,
-            max_abs_v=float(np.abs(v).max()), n_reversals=int(np.sum(np.diff(np.sign(v)) != 0)))
+            if band.any()
+            else None,
+            max_abs_v=float(np.abs(v).max()),
+            n_reversals=int(np.sum(np.diff(np.sign(v)) != 0)),
+        )
         fit["samples"] = {"t": t[::10].tolist(), "v": v[::10].tolist(), "f": f[::10].tolist()}
         out[name] = fit
     return out
@@ -446,7 +527,13 @@ def reference_motion_states(*, duration: float, timestep: float = 1e-3):
     from umsnn_mj.sim.reference import ManipulatorReferenceConfig, _q1d
 
     c = ManipulatorReferenceConfig()
-    t, _, _, qpos, qvel = _arm_friction_run(ManipulatorParams(), duration=duration, timestep=timestep,
-                                            elbow_torque=lambda t: 0.0, shoulder=lambda t: _q1d(t, 0.0, c),
-                                            dist=True, states=True)
+    t, _, _, qpos, qvel = _arm_friction_run(
+        ManipulatorParams(),
+        duration=duration,
+        timestep=timestep,
+        elbow_torque=lambda t: 0.0,
+        shoulder=lambda t: _q1d(t, 0.0, c),
+        dist=True,
+        states=True,
+    )
     return np.concatenate(([0.0], t)), qpos, qvel

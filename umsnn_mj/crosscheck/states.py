@@ -150,8 +150,7 @@ def check_random_states(plant: str, *, n_states: int = 200, seed: int = 0) -> di
                 # The paper's disturbance is on the left-hand side: MuJoCo gets -tau_d(t).
                 qfrc = -mod.disturbance(t[i], p) if kw["with_disturbance"] else None
                 _set_state(model, data, vadr, qadr, q[i], qd[i], tau=tau[i], qfrc=qfrc, t=t[i])
-                ref = _analytic_accel(mod, q[i], qd[i], tau[i], t[i], p, gravity_on=gravity_on,
-                                      **kw)
+                ref = _analytic_accel(mod, q[i], qd[i], tau[i], t[i], p, gravity_on=gravity_on, **kw)
                 raw = max(raw, np.abs(data.qacc[vadr] - ref).max())
                 # D_an qdd_an = rhs, so the same rhs with MuJoCo's extra bob inertia gives:
                 D = mod.mass_matrix(q[i], p)
@@ -162,12 +161,23 @@ def check_random_states(plant: str, *, n_states: int = 200, seed: int = 0) -> di
         rows += [
             row("mass matrix", case, "mj_fullM vs D(q)", err["D"], TOL_TERMS, **kw),
             row("bias", case, "qfrc_bias vs C(q,qd)qd + G(q)", err["bias"], TOL_TERMS, **kw),
-            row("forward accel", case, "qacc vs forward_dynamics (friction, dist. off)"
-                + _raw_note(plant, err["fwd_point_mass_D"]), err["fwd"], TOL_TERMS, **kw),
-            row("forward accel", case + ", viscous+dist",
+            row(
+                "forward accel",
+                case,
+                "qacc vs forward_dynamics (friction, dist. off)" + _raw_note(plant, err["fwd_point_mass_D"]),
+                err["fwd"],
+                TOL_TERMS,
+                **kw,
+            ),
+            row(
+                "forward accel",
+                case + ", viscous+dist",
                 f"qacc vs forward_dynamics ({PASSIVE_TERMS[plant]}, qfrc_applied=-tau_d)"
-                + _raw_note(plant, err["passive_point_mass_D"]), err["passive"], TOL_TERMS, **kw),
+                + _raw_note(plant, err["passive_point_mass_D"]),
+                err["passive"],
+                TOL_TERMS,
+                **kw,
+            ),
         ]
         details[case] = {k: float(v) for k, v in err.items()}
     return {"plant": plant, "check": "random_states", "rows": rows, "details": details}
-

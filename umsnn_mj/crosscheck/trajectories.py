@@ -33,8 +33,7 @@ from umsnn_mj.plants.vibro_cart import VibroCartParams
 # Open-loop trajectories over a few seconds (positions, max over a 0.2 s grid):
 TOL_TRAJ_SMOOTH = 1e-7
 REASON_TRAJ_SMOOTH = (
-    "RK4 global error C dt^4 at the finest step (measured 3e-14 arm, 1e-9 cart); the reference "
-    "itself is good to ~1e-12"
+    "RK4 global error C dt^4 at the finest step (measured 3e-14 arm, 1e-9 cart); the reference itself is good to ~1e-12"
 )
 MIN_ORDER_SMOOTH = 3.5
 REASON_ORDER = "RK4 is 4th order when the forcing is evaluated at its stage times"
@@ -91,8 +90,20 @@ def _traj_params(plant: str, case: str):
     return p, coulomb, smooth
 
 
-def integrate_stick_slip(mod, p_smooth, coulomb, tau_fn, y0, t_grid, *, with_disturbance,
-                         extra_inertia=None, rtol=1e-12, atol=1e-13, max_step=5e-3):
+def integrate_stick_slip(
+    mod,
+    p_smooth,
+    coulomb,
+    tau_fn,
+    y0,
+    t_grid,
+    *,
+    with_disturbance,
+    extra_inertia=None,
+    rtol=1e-12,
+    atol=1e-13,
+    max_step=5e-3,
+):
     """The analytic ODE with exact Coulomb friction (stick and slip), by event-based DOP853.
 
     D qdd + h(q, qd, t) + F = [tau, 0] with F_i = c_i sgn(qd_i) while joint i slides
@@ -108,8 +119,9 @@ def integrate_stick_slip(mod, p_smooth, coulomb, tau_fn, y0, t_grid, *, with_dis
     extra = np.zeros((n, n)) if extra_inertia is None else np.asarray(extra_inertia, dtype=float)
 
     def smooth_accel(t, q, qd):
-        return mod.forward_dynamics(q, qd, tau_fn(t), t, p_smooth, with_friction=True,
-                                    with_disturbance=with_disturbance)
+        return mod.forward_dynamics(
+            q, qd, tau_fn(t), t, p_smooth, with_friction=True, with_disturbance=with_disturbance
+        )
 
     def solve_mode(t, y, stuck, sign):
         """qdd and the holding force on the stuck joints, for a mode (stuck set, slide signs)."""
@@ -153,6 +165,7 @@ def integrate_stick_slip(mod, p_smooth, coulomb, tau_fn, y0, t_grid, *, with_dis
     out = np.full((len(t_grid), 2 * n), np.nan)
     events_seen = zero_len = 0
     while True:
+
         def rhs(t, yy, stuck=stuck, sign=sign):
             qdd, _ = solve_mode(t, yy, stuck, sign)
             return np.concatenate([np.where(stuck, 0.0, yy[n:]), qdd])
@@ -162,21 +175,34 @@ def integrate_stick_slip(mod, p_smooth, coulomb, tau_fn, y0, t_grid, *, with_dis
             if not has_c[i]:
                 continue
             if stuck[i]:
+
                 def ev(t, yy, i=i, stuck=stuck, sign=sign):
                     _, force = solve_mode(t, yy, stuck, sign)
                     return abs(force[i]) - coulomb[i]
+
                 ev.direction = 1.0
             else:
+
                 def ev(t, yy, i=i):
                     return yy[n + i]
+
                 ev.direction = -float(sign[i])  # velocity returning to zero
             ev.terminal = True
             ev.joint = i
             evs.append(ev)
         # max_step: a stuck phase has a zero derivative, and DOP853 would step over
         # whole stick/slip cycles of the holding force without noticing its events.
-        sol = solve_ivp(rhs, (t0, t_end), y, method="DOP853", rtol=rtol, atol=atol,
-                        events=evs or None, dense_output=True, max_step=max_step)
+        sol = solve_ivp(
+            rhs,
+            (t0, t_end),
+            y,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            events=evs or None,
+            dense_output=True,
+            max_step=max_step,
+        )
         if not sol.success:
             raise RuntimeError(f"stick-slip integration failed: {sol.message}")
         t1 = float(sol.t[-1])
@@ -205,8 +231,9 @@ def integrate_stick_slip(mod, p_smooth, coulomb, tau_fn, y0, t_grid, *, with_dis
     return out, events_seen
 
 
-def _mujoco_open_loop(plant, p, tau_fn, q0, qd0, dt, t_grid, *, per_stage: bool,
-                      friction_timeconst: float | None = None):
+def _mujoco_open_loop(
+    plant, p, tau_fn, q0, qd0, dt, t_grid, *, per_stage: bool, friction_timeconst: float | None = None
+):
     """MuJoCo RK4 run; the torque and -tau_d are set at every RK4 stage time
     (``mjcb_control``) when ``per_stage``, else once before each mj_step (held).
     ``friction_timeconst`` overrides the frictionloss constraints' solref time constant."""
@@ -269,8 +296,9 @@ TRAJ_CASES = (
 )
 
 
-def check_trajectories(plant: str, *, duration: float | None = None, dts=DEFAULT_DTS,
-                       report_times=(1.0, 2.0, 3.0)) -> dict:
+def check_trajectories(
+    plant: str, *, duration: float | None = None, dts=DEFAULT_DTS, report_times=(1.0, 2.0, 3.0)
+) -> dict:
     """Open-loop MuJoCo RK4 vs the tightly integrated analytic ODE (see module doc).
 
     Cases: no friction/disturbance ("smooth"), with the disturbance, and with
@@ -286,10 +314,18 @@ def check_trajectories(plant: str, *, duration: float | None = None, dts=DEFAULT
     grid_step = 0.2  # s; a multiple of every dt used
     t_grid = np.round(np.arange(0.0, T + 1e-9, grid_step), 12)
     report_times = [float(r) for r in report_times if r <= T + 1e-9] or [float(t_grid[-1])]
-    rows, details = [], {"duration": T, "dts": list(dts), "q0": q0.tolist(),
-                         "torque": TRAJ_TORQUE[plant], "error_floor": ORDER_FLOOR,
-                         "reference": "DOP853 rtol 1e-12 atol 1e-13, event-based stick-slip",
-                         "cases": {}}
+    rows, details = (
+        [],
+        {
+            "duration": T,
+            "dts": list(dts),
+            "q0": q0.tolist(),
+            "torque": TRAJ_TORQUE[plant],
+            "error_floor": ORDER_FLOOR,
+            "reference": "DOP853 rtol 1e-12 atol 1e-13, event-based stick-slip",
+            "cases": {},
+        },
+    )
     refs = {}
     extra = None
     for case, per_stage in TRAJ_CASES:
@@ -298,8 +334,15 @@ def check_trajectories(plant: str, *, duration: float | None = None, dts=DEFAULT
             extra = unmodelled_inertia(plant, pl.load_model(p))
         if case not in refs:
             refs[case] = integrate_stick_slip(
-                pl.module, p_smooth, coulomb, tau_fn, np.concatenate([q0, qd0]), t_grid,
-                with_disturbance=case != "smooth", extra_inertia=extra)
+                pl.module,
+                p_smooth,
+                coulomb,
+                tau_fn,
+                np.concatenate([q0, qd0]),
+                t_grid,
+                with_disturbance=case != "smooth",
+                extra_inertia=extra,
+            )
         ref, n_events = refs[case]
         errs, errs_v, at_times = [], [], {}
         for dt in dts:
@@ -307,45 +350,70 @@ def check_trajectories(plant: str, *, duration: float | None = None, dts=DEFAULT
             e = np.abs(sim - ref)
             errs.append(float(e[:, :2].max()))
             errs_v.append(float(e[:, 2:].max()))
-            at_times[f"{dt:g}"] = {
-                f"{r:g}": float(e[np.argmin(np.abs(t_grid - r)), :2].max()) for r in report_times}
+            at_times[f"{dt:g}"] = {f"{r:g}": float(e[np.argmin(np.abs(t_grid - r)), :2].max()) for r in report_times}
         order = _order(dts, errs, ORDER_FLOOR)
         forcing = "per RK4 stage" if per_stage else "held per step"
         label = f"{case}, {forcing}"
         details["cases"][label] = {
             "max_q_err": dict(zip([f"{d:g}" for d in dts], errs)),
             "max_qd_err": dict(zip([f"{d:g}" for d in dts], errs_v)),
-            "q_err_at": at_times, "order": order, "stick_slip_events": n_events,
-            "pairwise_order": {f"{a:g}->{b:g}": _order((a, b), (ea, eb), ORDER_FLOOR)
-                               for a, b, ea, eb in zip(dts, dts[1:], errs, errs[1:])},
+            "q_err_at": at_times,
+            "order": order,
+            "stick_slip_events": n_events,
+            "pairwise_order": {
+                f"{a:g}->{b:g}": _order((a, b), (ea, eb), ORDER_FLOOR)
+                for a, b, ea, eb in zip(dts, dts[1:], errs, errs[1:])
+            },
         }
-        what = (f"max|q-q_ode| {T:g} s; dt {dts[0]:g}: {errs[0]:.1e} .. {dts[-1]:g}: "
-                f"{errs[-1]:.1e}; order {order:.2f}")
+        what = f"max|q-q_ode| {T:g} s; dt {dts[0]:g}: {errs[0]:.1e} .. {dts[-1]:g}: {errs[-1]:.1e}; order {order:.2f}"
         if case == "friction":
-            rows.append(row("trajectory", label + ", stick-slip ODE", what, errs[-1],
-                            TOL_TRAJ_FRICTION[plant], unit="rad/m", reason=REASON_TRAJ_FRICTION,
-                            order=order))
+            rows.append(
+                row(
+                    "trajectory",
+                    label + ", stick-slip ODE",
+                    what,
+                    errs[-1],
+                    TOL_TRAJ_FRICTION[plant],
+                    unit="rad/m",
+                    reason=REASON_TRAJ_FRICTION,
+                    order=order,
+                )
+            )
             # The same at the finest step with a stiff frictionloss constraint: the gap
             # above closes, so it is the constraint's softness, not the model.
             tc = 2.0 * dts[-1]  # the stiffest MuJoCo allows (solref >= 2 dt)
-            sim = _mujoco_open_loop(plant, p, tau_fn, q0, qd0, dts[-1], t_grid, per_stage=True,
-                                    friction_timeconst=tc)
+            sim = _mujoco_open_loop(plant, p, tau_fn, q0, qd0, dts[-1], t_grid, per_stage=True, friction_timeconst=tc)
             e_stiff = float(np.abs(sim - ref)[:, :2].max())
             details["cases"][label]["stiff_solref"] = {"timeconst": tc, "max_q_err": e_stiff}
-            rows.append(row("trajectory", f"{label}, solref {tc:g} s",
-                            f"as above, frictionloss time constant {tc:g} s (default 0.02)",
-                            e_stiff, TOL_TRAJ_FRICTION_STIFF_PER_TC[plant] * tc, unit="rad/m",
-                            reason=REASON_TRAJ_FRICTION_STIFF))
+            rows.append(
+                row(
+                    "trajectory",
+                    f"{label}, solref {tc:g} s",
+                    f"as above, frictionloss time constant {tc:g} s (default 0.02)",
+                    e_stiff,
+                    TOL_TRAJ_FRICTION_STIFF_PER_TC[plant] * tc,
+                    unit="rad/m",
+                    reason=REASON_TRAJ_FRICTION_STIFF,
+                )
+            )
         elif per_stage:
-            rows.append(row("trajectory", label, what, errs[-1], TOL_TRAJ_SMOOTH, unit="rad/m",
-                            reason=REASON_TRAJ_SMOOTH))
-            rows.append(row("order", label, ORDER_WHAT,
-                            order, MIN_ORDER_SMOOTH, reason=REASON_ORDER, lower_bound=True))
+            rows.append(
+                row("trajectory", label, what, errs[-1], TOL_TRAJ_SMOOTH, unit="rad/m", reason=REASON_TRAJ_SMOOTH)
+            )
+            rows.append(row("order", label, ORDER_WHAT, order, MIN_ORDER_SMOOTH, reason=REASON_ORDER, lower_bound=True))
         else:
-            rows.append(row("trajectory", label, what, errs[-1],
-                            TOL_TRAJ_HELD_PER_DT[plant] * dts[-1],
-                            unit="rad/m", reason=REASON_TRAJ_HELD))
-            rows.append(row("order", label, ORDER_WHAT,
-                            order, MIN_ORDER_HELD, reason=REASON_TRAJ_HELD, lower_bound=True))
+            rows.append(
+                row(
+                    "trajectory",
+                    label,
+                    what,
+                    errs[-1],
+                    TOL_TRAJ_HELD_PER_DT[plant] * dts[-1],
+                    unit="rad/m",
+                    reason=REASON_TRAJ_HELD,
+                )
+            )
+            rows.append(
+                row("order", label, ORDER_WHAT, order, MIN_ORDER_HELD, reason=REASON_TRAJ_HELD, lower_bound=True)
+            )
     return {"plant": plant, "check": "trajectories", "rows": rows, "details": details}
-

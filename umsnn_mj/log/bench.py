@@ -47,7 +47,7 @@ def synthetic_steps(n_steps: int, *, n_alpha: int = N_ALPHA, seed: int = 0, dt: 
 
 def _batches(t, data, batch):
     for a in range(0, len(t), batch):
-        yield t[a:a + batch], {tp: {k: v[a:a + batch] for k, v in d.items()} for tp, d in data.items()}
+        yield t[a : a + batch], {tp: {k: v[a : a + batch] for k, v in d.items()} for tp, d in data.items()}
 
 
 def _time_writer(path, t, data, batch, **kw) -> float:
@@ -91,10 +91,17 @@ def _time_foxglove(path, t, data, batch):
     ctx = foxglove.Context()
     opts = MCAPWriteOptions(compression=MCAPCompression.Lz4, compression_threads=0)
     writer = foxglove.open_mcap(path, allow_overwrite=True, context=ctx, writer_options=opts)
-    logs = [foxglove.Channel(tp, message_encoding="protobuf", context=ctx,
-                             schema=foxglove.Schema(name=proto.message_name(tp), encoding="protobuf",
-                                                    data=proto.file_descriptor_set(tp))).base.log
-            for tp in TOPICS]
+    logs = [
+        foxglove.Channel(
+            tp,
+            message_encoding="protobuf",
+            context=ctx,
+            schema=foxglove.Schema(
+                name=proto.message_name(tp), encoding="protobuf", data=proto.file_descriptor_set(tp)
+            ),
+        ).base.log
+        for tp in TOPICS
+    ]
     writer.write_metadata("config", {"json": to_json(_CONFIG, what="config")})
     for name, blob in _ATTACH.items():
         writer.attach(log_time=0, create_time=0, name=name, media_type="application/xml", data=blob)
@@ -104,7 +111,7 @@ def _time_foxglove(path, t, data, batch):
         msgs = []
         for tp in TOPICS:
             buf, s = codecs[tp].encode(tb, db[tp]).tobytes(), codecs[tp].size
-            msgs.append([buf[i * s:(i + 1) * s] for i in range(len(tb))])
+            msgs.append([buf[i * s : (i + 1) * s] for i in range(len(tb))])
         encode += time.perf_counter() - e0
         items = list(zip(logs, msgs))
         for i, lt in enumerate(lts):
@@ -115,8 +122,9 @@ def _time_foxglove(path, t, data, batch):
     return encode, time.perf_counter() - start
 
 
-def bench_log_writer(n_steps: int = 60000, *, batch: int = 1000, alternatives: bool = True,
-                     verbose: bool = True) -> dict:
+def bench_log_writer(
+    n_steps: int = 60000, *, batch: int = 1000, alternatives: bool = True, verbose: bool = True
+) -> dict:
     """Microseconds per control step (all 7 topics) for encode and for encode+write.
 
     Returns ``{"n_steps", "batch", "<option>_encode_us", "<option>_total_us",
@@ -127,11 +135,13 @@ def bench_log_writer(n_steps: int = 60000, *, batch: int = 1000, alternatives: b
     out: dict = {"n_steps": n_steps, "batch": batch}
     us = 1e6 / n_steps
     with tempfile.TemporaryDirectory() as tmp:
+
         def p(name):
             return os.path.join(tmp, name + ".mcap")
 
-        _time_writer(p("warm"), t[:2000], {k: {f: v[:2000] for f, v in d.items()} for k, d in data.items()},
-                     batch)  # first-call costs (imports, dtype caches) out of the figures
+        _time_writer(
+            p("warm"), t[:2000], {k: {f: v[:2000] for f, v in d.items()} for k, d in data.items()}, batch
+        )  # first-call costs (imports, dtype caches) out of the figures
         enc = _time_encode(p("enc"), t, data, batch, "numpy") * us
         for comp, name in (("lz4", "numpy_lz4"), ("", "numpy_none")):
             out[f"{name}_encode_us"] = enc
@@ -142,8 +152,7 @@ def bench_log_writer(n_steps: int = 60000, *, batch: int = 1000, alternatives: b
         out["read_us"] = (time.perf_counter() - start) * us
         if alternatives:
             out["mcap_encode_us"] = _time_encode(p("enc2"), t, data, batch, "mcap") * us
-            out["mcap_total_us"] = _time_writer(p("mcap"), t, data, batch, compression="lz4",
-                                                backend="mcap") * us
+            out["mcap_total_us"] = _time_writer(p("mcap"), t, data, batch, compression="lz4", backend="mcap") * us
             out["mcap_bytes"] = os.path.getsize(p("mcap"))
             out["mcap_same_bytes"] = open(p("mcap"), "rb").read() == open(p("numpy_lz4"), "rb").read()
             fox = _time_foxglove(p("foxglove"), t, data, batch)
@@ -155,8 +164,10 @@ def bench_log_writer(n_steps: int = 60000, *, batch: int = 1000, alternatives: b
         print(f"  {'option':<12}{'encode':>9}{'total':>9}{'MB':>8}")
         for name in ("numpy_lz4", "numpy_none", "mcap", "foxglove"):
             if f"{name}_total_us" in out:
-                print(f"  {name:<12}{out[f'{name}_encode_us']:9.2f}{out[f'{name}_total_us']:9.2f}"
-                      f"{out[f'{name}_bytes'] / 1e6:8.1f}")
+                print(
+                    f"  {name:<12}{out[f'{name}_encode_us']:9.2f}{out[f'{name}_total_us']:9.2f}"
+                    f"{out[f'{name}_bytes'] / 1e6:8.1f}"
+                )
         print(f"  read_log (numpy_lz4 file): {out['read_us']:.2f} us per step")
         if "mcap_same_bytes" in out:
             print(f"  numpy and mcap backends wrote identical bytes: {out['mcap_same_bytes']}")
@@ -202,8 +213,9 @@ def _child(what: str, args: dict) -> dict:
     import subprocess
 
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", _CHILD, what, json.dumps(args)],
-                          capture_output=True, text=True, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, what, json.dumps(args)], capture_output=True, text=True, check=False
+    )
     wall = time.perf_counter() - t0
     line = next((x for x in proc.stdout.splitlines() if x.startswith("BENCH ")), None)
     if proc.returncode or line is None:
@@ -235,8 +247,22 @@ def bench_read(log_path=None, *, verbose: bool = True) -> dict:
             import subprocess
 
             run = os.path.join(tmp, "hour")
-            subprocess.run([sys.executable, "-m", "umsnn_mj.cli", "run", "manipulator", "--duration",
-                            "3600", "--no-progress", "--out", run], check=True, capture_output=True)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "umsnn_mj.cli",
+                    "run",
+                    "manipulator",
+                    "--duration",
+                    "3600",
+                    "--no-progress",
+                    "--out",
+                    run,
+                ],
+                check=True,
+                capture_output=True,
+            )
             log_path = os.path.join(run, "log.mcap")
         log_path = os.fspath(log_path)
         with open_log(log_path) as lf:
@@ -247,14 +273,16 @@ def bench_read(log_path=None, *, verbose: bool = True) -> dict:
             raise LogError(f"{log_path}: no samples to read back")
         t1 = span[1]
         window = (3000.0, 3060.0) if t1 >= 3060 else (span[0], min(t1, span[0] + 60.0))
-        out = {"log": log_path, "bytes": os.path.getsize(log_path), "duration": t1 - span[0],
-               "window": window}
+        out = {"log": log_path, "bytes": os.path.getsize(log_path), "duration": t1 - span[0], "window": window}
         out["info"] = _child("info", {"log": log_path})
         out["plot"] = _child("plot", {"log": log_path, "out": os.path.join(tmp, "figures")})
-        out["render_window"] = _child("render", {"log": log_path, "out": os.path.join(tmp, "window.mp4"),
-                                                 "kw": {"start": window[0], "end": window[1]}})
-        out["render_speed60"] = _child("render", {"log": log_path, "out": os.path.join(tmp, "fast.mp4"),
-                                                  "kw": {"speed": 60.0}})
+        out["render_window"] = _child(
+            "render",
+            {"log": log_path, "out": os.path.join(tmp, "window.mp4"), "kw": {"start": window[0], "end": window[1]}},
+        )
+        out["render_speed60"] = _child(
+            "render", {"log": log_path, "out": os.path.join(tmp, "fast.mp4"), "kw": {"speed": 60.0}}
+        )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     if verbose:
@@ -267,16 +295,26 @@ def format_bench_read(r: dict) -> str:
     a, b = r["window"]
     i, p, w, f = r["info"], r["plot"], r["render_window"], r["render_speed60"]
     lines = [
-        (f"reading back {r['log']} ({r['bytes'] / 1e9:.2f} GB, {r['duration']:.0f} s simulated); "
-         "each in a fresh process (wall: start-up and imports included)"),
-        (f"  info                 {i['info_seconds']:.2f} s reading (wall {i['wall_seconds']:.2f} s), "
-         f"peak RSS {i['peak_rss_mb']:.0f} MB"),
-        (f"  plot                 {p['call_seconds']:.1f} s (wall {p['wall_seconds']:.1f} s), "
-         f"peak RSS {p['peak_rss_mb']:.0f} MB"),
-        (f"  render {a:g}-{b:g} s  first frame {w['first_frame_seconds']:.2f} s, {w['frames']} frames "
-         f"in {w['call_seconds']:.1f} s ({w['render_fps']:.0f} fps), peak RSS {w['peak_rss_mb']:.0f} MB"),
-        (f"  render --speed 60    {f['frames']} frames ({(f['frames'] - 1) / 30:.0f} s of video at 30 fps) "
-         f"in {f['call_seconds']:.1f} s, first frame {f['first_frame_seconds']:.2f} s, "
-         f"peak RSS {f['peak_rss_mb']:.0f} MB"),
+        (
+            f"reading back {r['log']} ({r['bytes'] / 1e9:.2f} GB, {r['duration']:.0f} s simulated); "
+            "each in a fresh process (wall: start-up and imports included)"
+        ),
+        (
+            f"  info                 {i['info_seconds']:.2f} s reading (wall {i['wall_seconds']:.2f} s), "
+            f"peak RSS {i['peak_rss_mb']:.0f} MB"
+        ),
+        (
+            f"  plot                 {p['call_seconds']:.1f} s (wall {p['wall_seconds']:.1f} s), "
+            f"peak RSS {p['peak_rss_mb']:.0f} MB"
+        ),
+        (
+            f"  render {a:g}-{b:g} s  first frame {w['first_frame_seconds']:.2f} s, {w['frames']} frames "
+            f"in {w['call_seconds']:.1f} s ({w['render_fps']:.0f} fps), peak RSS {w['peak_rss_mb']:.0f} MB"
+        ),
+        (
+            f"  render --speed 60    {f['frames']} frames ({(f['frames'] - 1) / 30:.0f} s of video at 30 fps) "
+            f"in {f['call_seconds']:.1f} s, first frame {f['first_frame_seconds']:.2f} s, "
+            f"peak RSS {f['peak_rss_mb']:.0f} MB"
+        ),
     ]
     return "\n".join(lines)

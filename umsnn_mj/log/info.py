@@ -30,7 +30,8 @@ def config_changes(config: dict) -> tuple[dict, str | None]:
     """``{key: (value, default)}`` of the config keys that differ from its preset's defaults.
 
     Only the preset's own keys are compared (what the run records beside them, such as
-    ``versions`` and ``sampling``, is not config). Returns ``({}, reason)`` when the defaults cannot be built (unknown plant or preset).
+    ``versions`` and ``sampling``, is not config). Returns ``({}, reason)`` when the defaults
+    cannot be built (unknown plant or preset).
     """
     plant, preset = config.get("plant"), config.get("preset") or "default"
     try:
@@ -50,8 +51,7 @@ def config_changes(config: dict) -> tuple[dict, str | None]:
 
 def _ended(status: dict, complete: bool) -> str:
     if not status:
-        return ("no status record: the run was killed or is still running" if not complete
-                else "no status record")
+        return "no status record: the run was killed or is still running" if not complete else "no status record"
     t = status.get("t")
     at = f" at t = {t:.3f} s" if isinstance(t, (int, float)) else ""
     steps = f", {status['n_steps']} control steps" if isinstance(status.get("n_steps"), int) else ""
@@ -95,11 +95,23 @@ def log_info(path) -> dict:
         except Exception:  # noqa: BLE001 - metrics of another version: show them raw
             headline = [(k, f"{v:.4g}" if isinstance(v, float) else str(v)) for k, v in sorted(metrics.items())]
     return {
-        "path": os.fspath(path), "bytes": os.path.getsize(path), "plant": config.get("plant"),
-        "preset": config.get("preset"), "law": config.get("law"), "complete": complete,
-        "scanned": scanned, "span": span, "duration": duration, "rate_hz": rate,
-        "measured_rate_hz": measured, "counts": counts, "ended": _ended(status, complete),
-        "status": status, "headline": headline, "changes": changes, "changes_note": why,
+        "path": os.fspath(path),
+        "bytes": os.path.getsize(path),
+        "plant": config.get("plant"),
+        "preset": config.get("preset"),
+        "law": config.get("law"),
+        "complete": complete,
+        "scanned": scanned,
+        "span": span,
+        "duration": duration,
+        "rate_hz": rate,
+        "measured_rate_hz": measured,
+        "counts": counts,
+        "ended": _ended(status, complete),
+        "status": status,
+        "headline": headline,
+        "changes": changes,
+        "changes_note": why,
         "seconds": time.perf_counter() - t0,
     }
 
@@ -110,8 +122,11 @@ def _v(x) -> str:
 
 def format_info(info: dict) -> str:
     """A few lines: what, how long, how it ended, what it holds, headline metrics, changed config."""
-    how = ("read from its summary" if not info["scanned"] else
-           "no summary (cut short: a killed run?): counted by scanning the whole file")
+    how = (
+        "read from its summary"
+        if not info["scanned"]
+        else "no summary (cut short: a killed run?): counted by scanning the whole file"
+    )
     head = f"{info['path']}: {info['plant'] or '?'}, preset {info['preset'] or '?'}"
     if info.get("law"):
         head += f", law {info['law']}"
@@ -129,8 +144,10 @@ def format_info(info: dict) -> str:
     if info["headline"]:
         lines.append("  metrics   " + "; ".join(f"{k}: {v}" for k, v in info["headline"]))
     if info["changes"]:
-        lines.append("  config    differs from the preset's defaults: " + ", ".join(
-            f"{k} = {_v(a)} (default {_v(b)})" for k, (a, b) in info["changes"].items()))
+        lines.append(
+            "  config    differs from the preset's defaults: "
+            + ", ".join(f"{k} = {_v(a)} (default {_v(b)})" for k, (a, b) in info["changes"].items())
+        )
     elif info["changes_note"]:
         lines.append(f"  config    {info['changes_note']}")
     else:

@@ -120,17 +120,17 @@ class _Walker:
             if n - pos < 9:
                 raise ValueError("record header cut short")
             op = data[pos]
-            length = int.from_bytes(data[pos + 1:pos + 9], "little")
+            length = int.from_bytes(data[pos + 1 : pos + 9], "little")
             end = pos + 9 + length
             if end > n:
                 raise ValueError("record cut short")
             if op == Opcode.MESSAGE:
                 if length < 22:
                     raise ValueError("message record too short")
-                cid = int.from_bytes(data[pos + 9:pos + 11], "little")
+                cid = int.from_bytes(data[pos + 9 : pos + 11], "little")
                 seen = [c for c, _, _ in run]
                 if cid in seen:  # the pattern repeats: jump over all its repetitions at once
-                    run = run[seen.index(cid):]
+                    run = run[seen.index(cid) :]
                     jumped = self._repeat(buf, run, pos)
                     if jumped:
                         pos, run = jumped, []
@@ -139,10 +139,10 @@ class _Walker:
                 run.append((cid, end - pos, pos))
                 self.add(cid, buf, pos, 0, 1)
             elif op == Opcode.SCHEMA:
-                s = Schema.read(_body(data[pos + 9:end]))
+                s = Schema.read(_body(data[pos + 9 : end]))
                 self.schemas.setdefault(s.id, s)
             elif op == Opcode.CHANNEL:
-                c = Channel.read(_body(data[pos + 9:end]))
+                c = Channel.read(_body(data[pos + 9 : end]))
                 self.channels.setdefault(c.id, c)
             if op != Opcode.MESSAGE:
                 run = []
@@ -158,8 +158,14 @@ class _Walker:
         ok = np.ones(count, dtype=bool)
         rel = 0
         for cid, size, _ in run:
-            dt = np.dtype({"names": ["op", "len", "ch"], "formats": ["u1", "<u8", "<u2"],
-                           "offsets": [rel, rel + 1, rel + 9], "itemsize": period})
+            dt = np.dtype(
+                {
+                    "names": ["op", "len", "ch"],
+                    "formats": ["u1", "<u8", "<u2"],
+                    "offsets": [rel, rel + 1, rel + 9],
+                    "itemsize": period,
+                }
+            )
             head = np.frombuffer(buf, dtype=dt, count=count, offset=pos)
             ok &= (head["op"] == Opcode.MESSAGE) & (head["len"] == size - 9) & (head["ch"] == cid)
             rel += size
@@ -209,7 +215,7 @@ class _ChunkHead:
 def _chunk_head(raw: bytes, offset: int) -> _ChunkHead:
     """Parse a Chunk record's fields from ``raw`` (its body from the start; ``offset`` in file)."""
     start, end, size, crc, n = struct.unpack_from("<QQQII", raw, 0)
-    compression = raw[32:32 + n].decode("utf-8")
+    compression = raw[32 : 32 + n].decode("utf-8")
     (length,) = struct.unpack_from("<Q", raw, 32 + n)
     return _ChunkHead(start, end, size, crc, compression, offset + 40 + n, length)
 
@@ -316,9 +322,11 @@ class LogFile:
         our_schemas = any(s.name.startswith(proto.PACKAGE + ".") for s in self.schemas.values())
         self.ours = ours
         if not (ours or our_schemas or CONFIG_METADATA in self._metadata):
-            raise LogError(f"{path}: an MCAP file, but not a umsnn_mj run log "
-                           f"(written by {self.header.library or 'an unnamed library'!r}, "
-                           "no umsnn_mj topics)")
+            raise LogError(
+                f"{path}: an MCAP file, but not a umsnn_mj run log "
+                f"(written by {self.header.library or 'an unnamed library'!r}, "
+                "no umsnn_mj topics)"
+            )
 
     def _read_summary(self) -> bool:
         """Read the Footer and summary; True when they are whole and index every message."""
@@ -327,7 +335,7 @@ class LogFile:
             return False
         f.seek(size - _FOOTER_TAIL)
         tail = f.read(_FOOTER_TAIL)
-        if tail[-len(MAGIC):] != MAGIC or tail[0] != Opcode.FOOTER or int.from_bytes(tail[1:9], "little") != 20:
+        if tail[-len(MAGIC) :] != MAGIC or tail[0] != Opcode.FOOTER or int.from_bytes(tail[1:9], "little") != 20:
             return False
         footer = Footer.read(_body(tail[9:29]))
         if not self._data_start <= footer.summary_start <= size - _FOOTER_TAIL:
@@ -342,8 +350,8 @@ class LogFile:
             pos = 0
             while pos < len(summary):
                 op = summary[pos]
-                length = int.from_bytes(summary[pos + 1:pos + 9], "little")
-                body = summary[pos + 9:pos + 9 + length]
+                length = int.from_bytes(summary[pos + 1 : pos + 9], "little")
+                body = summary[pos + 9 : pos + 9 + length]
                 if len(body) != length:
                     return False
                 if op == Opcode.SCHEMA:
@@ -382,7 +390,7 @@ class LogFile:
         raw = self._f.read(length)
         if len(raw) != length or length < 9 or raw[0] != opcode:
             raise ValueError("index points at no such record")
-        return raw[9:9 + int.from_bytes(raw[1:9], "little")]
+        return raw[9 : 9 + int.from_bytes(raw[1:9], "little")]
 
     def _head_scan(self) -> None:
         """Front to back: metadata, attachments and the channels, up to the first chunk."""
@@ -583,8 +591,8 @@ class LogFile:
                 raw = f.read(ci.chunk_length + ci.message_index_length)
                 if len(raw) < ci.chunk_length or raw[0] != Opcode.CHUNK:
                     raise ValueError("chunk index points at no chunk")
-                ch = _chunk_head(raw[9:9 + 4096], 9)
-                data = raw[ch.data_offset:ch.data_offset + ch.data_length]
+                ch = _chunk_head(raw[9 : 9 + 4096], 9)
+                data = raw[ch.data_offset : ch.data_offset + ch.data_length]
                 if len(data) != ch.data_length:
                     raise ValueError("chunk cut short")
                 records = _decompress(ch.compression, data, ch.size, ch.crc)
@@ -602,8 +610,7 @@ class LogFile:
         topics = list(dict.fromkeys(str(t) for t in topics))
         bad = [t for t in topics if t not in names]
         if bad:
-            raise LogError(f"{self.path}: no topic {', '.join(bad)} in this log; it has "
-                           f"{', '.join(names) or '(none)'}")
+            raise LogError(f"{self.path}: no topic {', '.join(bad)} in this log; it has {', '.join(names) or '(none)'}")
         return topics
 
     def _pieces(self, names: list[str], lo: int, hi: int, every: int):
@@ -678,15 +685,14 @@ class LogFile:
         """(arrays, log_time) of the Message records at ``off`` in ``buf``; None if they are not."""
         if off[-1] + 9 + 22 > len(buf) or off[0] < 0:
             return None
-        length = int.from_bytes(buf[off[0] + 1:off[0] + 9].tobytes(), "little")
+        length = int.from_bytes(buf[off[0] + 1 : off[0] + 9].tobytes(), "little")
         width = 9 + length
         if int(off.max()) + width > len(buf) or length < 22:
             return None
         # every record as one row (a gather of rows from a sliding view: no index arrays)
         rows = np.lib.stride_tricks.sliding_window_view(buf, min(width, len(buf)))[off]
         head = rows[:, :23]
-        ok = ((head[:, 0] == Opcode.MESSAGE)
-              & (np.ascontiguousarray(head[:, 9:11]).view("<u2")[:, 0] == ch.id))
+        ok = (head[:, 0] == Opcode.MESSAGE) & (np.ascontiguousarray(head[:, 9:11]).view("<u2")[:, 0] == ch.id)
         if not ok.all():
             return None
         lengths = np.ascontiguousarray(head[:, 1:9]).view("<u8")[:, 0]
@@ -727,8 +733,9 @@ class LogFile:
         arrays = _generic_decode(ch, schema, parts, self.path)
         return arrays, lt
 
-    def iter_chunks(self, topics=None, *, start=None, end=None, every=None,
-                    scene: bool = False) -> Iterator[dict[str, dict[str, np.ndarray]]]:
+    def iter_chunks(
+        self, topics=None, *, start=None, end=None, every=None, scene: bool = False
+    ) -> Iterator[dict[str, dict[str, np.ndarray]]]:
         """Yield the selection in pieces: ``{topic: {"t": (n,), field: (n,) or (n, k)}}``.
 
         Pieces are aligned in time: each holds every selected sample up to some time
@@ -778,8 +785,7 @@ class LogFile:
         has = f"the log's samples run from {span[0]:g} s to {span[1]:g} s" if span else "the log has no samples"
         lo = "-inf" if start is None else f"{float(start):g}"
         hi = "+inf" if end is None else f"{float(end):g}"
-        return EmptyWindowError(f"{self.path}: no samples of {', '.join(names)} in the window "
-                                f"[{lo}, {hi}] s; {has}")
+        return EmptyWindowError(f"{self.path}: no samples of {', '.join(names)} in the window [{lo}, {hi}] s; {has}")
 
     def read(self, topics=None, *, start=None, end=None, every=None, scene: bool = False) -> RunLog:
         """The selection as one :class:`RunLog` (memory: what was selected)."""
@@ -798,8 +804,14 @@ class LogFile:
                 out[tp] = _empty_like(tp)
         if (start is not None or end is not None) and not any(len(v.get("t", ())) for v in out.values()):
             raise self._empty_window(start, end, names)
-        return RunLog(path=self.path, topics=out, config=self.config, status=self.status,
-                      attachments=dict(self.attachments), complete=self.complete)
+        return RunLog(
+            path=self.path,
+            topics=out,
+            config=self.config,
+            status=self.status,
+            attachments=dict(self.attachments),
+            complete=self.complete,
+        )
 
     def close(self) -> None:
         self._f.close()
@@ -864,9 +876,16 @@ def open_log(path, *, decoder: str = "auto") -> LogFile:
     return LogFile(path, decoder=decoder)
 
 
-def read_log(path, topics: Sequence[str] | str | None = None, start: float | None = None,
-             end: float | None = None, every: int | None = None, *, decoder: str = "auto",
-             scene: bool = False) -> RunLog:
+def read_log(
+    path,
+    topics: Sequence[str] | str | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    every: int | None = None,
+    *,
+    decoder: str = "auto",
+    scene: bool = False,
+) -> RunLog:
     """Read a log written by :class:`~umsnn_mj.log.writer.LogWriter` (or a ``.partial``).
 
     ``topics``: the topics to read (default: all but the Foxglove scene channels,
@@ -882,9 +901,16 @@ def read_log(path, topics: Sequence[str] | str | None = None, start: float | Non
         return lf.read(topics, start=start, end=end, every=every, scene=scene)
 
 
-def iter_log(path, topics: Sequence[str] | str | None = None, start: float | None = None,
-             end: float | None = None, every: int | None = None, *, decoder: str = "auto",
-             scene: bool = False) -> Iterator[dict[str, dict[str, np.ndarray]]]:
+def iter_log(
+    path,
+    topics: Sequence[str] | str | None = None,
+    start: float | None = None,
+    end: float | None = None,
+    every: int | None = None,
+    *,
+    decoder: str = "auto",
+    scene: bool = False,
+) -> Iterator[dict[str, dict[str, np.ndarray]]]:
     """:meth:`LogFile.iter_chunks` of the log at ``path``: the selection in time-aligned pieces."""
     with LogFile(path, decoder=decoder) as lf:
         yield from lf.iter_chunks(topics, start=start, end=end, every=every, scene=scene)
@@ -896,8 +922,9 @@ def _views(parts: list[tuple[np.ndarray, int, int, int]], width: int) -> np.ndar
     for buf, start, step, count in parts:
         if start + (count - 1) * step + width > len(buf):
             raise ValueError("message record runs past its chunk")
-        blocks.append(np.lib.stride_tricks.as_strided(
-            buf[start:], shape=(count, width), strides=(step, 1), writeable=False))
+        blocks.append(
+            np.lib.stride_tricks.as_strided(buf[start:], shape=(count, width), strides=(step, 1), writeable=False)
+        )
     return np.concatenate(blocks) if blocks else np.empty((0, width), dtype=np.uint8)
 
 
@@ -906,8 +933,8 @@ def _payloads(parts) -> list[bytes]:
     for buf, start, step, count in parts:
         for k in range(count):
             off = start + k * step
-            length = int.from_bytes(buf[off + 1:off + 9].tobytes(), "little")
-            out.append(buf[off + _MSG_PAYLOAD:off + 9 + length].tobytes())
+            length = int.from_bytes(buf[off + 1 : off + 9].tobytes(), "little")
+            out.append(buf[off + _MSG_PAYLOAD : off + 9 + length].tobytes())
     return out
 
 
@@ -925,7 +952,7 @@ def _fast_decode(topic: str, parts) -> dict[str, np.ndarray] | None:
     if not parts:
         return _empty(topic)
     buf, start, _, _ = parts[0]
-    size = int.from_bytes(buf[start + 1:start + 9].tobytes(), "little") - 22
+    size = int.from_bytes(buf[start + 1 : start + 9].tobytes(), "little") - 22
     alpha = [name for name, k in TOPICS[topic].items() if k == "alpha"]
     n_alpha = 1
     if alpha:  # the only free length: infer it from the message size
@@ -973,9 +1000,22 @@ def _is_repeated(fd) -> bool:
     return fd.label == fd.LABEL_REPEATED
 
 
-_NUMERIC = {"TYPE_DOUBLE", "TYPE_FLOAT", "TYPE_INT32", "TYPE_INT64", "TYPE_UINT32", "TYPE_UINT64",
-            "TYPE_SINT32", "TYPE_SINT64", "TYPE_FIXED32", "TYPE_FIXED64", "TYPE_SFIXED32",
-            "TYPE_SFIXED64", "TYPE_BOOL", "TYPE_ENUM"}
+_NUMERIC = {
+    "TYPE_DOUBLE",
+    "TYPE_FLOAT",
+    "TYPE_INT32",
+    "TYPE_INT64",
+    "TYPE_UINT32",
+    "TYPE_UINT64",
+    "TYPE_SINT32",
+    "TYPE_SINT64",
+    "TYPE_FIXED32",
+    "TYPE_FIXED64",
+    "TYPE_SFIXED32",
+    "TYPE_SFIXED64",
+    "TYPE_BOOL",
+    "TYPE_ENUM",
+}
 
 
 def _generic_decode(channel: Channel, schema: Schema | None, parts, path: str):
@@ -996,8 +1036,9 @@ def _generic_decode(channel: Channel, schema: Schema | None, parts, path: str):
         msgs = [decode(p) for p in _payloads(parts)]
         fields = (msgs[0] if msgs else decode(b"")).DESCRIPTOR.fields
     except Exception as exc:  # noqa: BLE001 - protobuf's DecodeError and friends
-        raise LogError(f"{path}: a message on {channel.topic} does not decode with its schema "
-                       f"({type(exc).__name__})") from None
+        raise LogError(
+            f"{path}: a message on {channel.topic} does not decode with its schema ({type(exc).__name__})"
+        ) from None
     out: dict[str, np.ndarray] = {}
     for fd in fields:
         numeric = any(fd.type == getattr(fd, name) for name in _NUMERIC)

@@ -37,6 +37,7 @@ byte for byte. Poses come from ``mj_kinematics`` on the stream's own ``MjData``
 from __future__ import annotations
 
 import math
+
 import mujoco
 import numpy as np
 
@@ -60,8 +61,13 @@ _EPS_FRAMES = 1e-6  # frames: the video's frame_count tolerance (a float short o
 
 _G = mujoco.mjtGeom
 _PLANE, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX = (
-    int(_G.mjGEOM_PLANE), int(_G.mjGEOM_SPHERE), int(_G.mjGEOM_CAPSULE),
-    int(_G.mjGEOM_ELLIPSOID), int(_G.mjGEOM_CYLINDER), int(_G.mjGEOM_BOX))
+    int(_G.mjGEOM_PLANE),
+    int(_G.mjGEOM_SPHERE),
+    int(_G.mjGEOM_CAPSULE),
+    int(_G.mjGEOM_ELLIPSOID),
+    int(_G.mjGEOM_CYLINDER),
+    int(_G.mjGEOM_BOX),
+)
 _DRAWN = {_PLANE, _SPHERE, _CAPSULE, _ELLIPSOID, _CYLINDER, _BOX}  # meshes, hfields, SDFs: not
 _DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)  # MuJoCo's "not set": the material's colour shows
 _TEXROLE_RGB = 1  # mjtTextureRole mjTEXROLE_RGB
@@ -77,6 +83,7 @@ def _fg():
 # ---------------------------------------------------------------------------
 # frame timing (shared with the live stream)
 # ---------------------------------------------------------------------------
+
 
 class FrameClock:
     """Frame times ``t0 + k / rate_hz`` over sample times that arrive in chunks.
@@ -113,8 +120,7 @@ class FrameClock:
                 ext = np.concatenate([[self._t_prev], t])
             idx = sample_indices(ext, t_frames) - (0 if self._t_prev is None else 1)
             idx = np.unique(idx)  # sorted; one frame per sample
-            if self._last_chosen is not None and idx.size and idx[0] == -1 \
-                    and self._t_prev == self._last_chosen:
+            if self._last_chosen is not None and idx.size and idx[0] == -1 and self._t_prev == self._last_chosen:
                 idx = idx[1:]
             out = idx
             self._k = k_end
@@ -142,14 +148,20 @@ def _ffill_rows(a: np.ndarray, last: np.ndarray | None) -> tuple[np.ndarray, np.
 # geometry
 # ---------------------------------------------------------------------------
 
+
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of MuJoCo quaternions (w, x, y, z) along the last axis."""
     w1, x1, y1, z1 = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
     w2, x2, y2, z2 = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -164,9 +176,10 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def _pose(pos, quat):
     fm = _fg()
-    return fm.Pose(position=fm.Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
-                   orientation=fm.Quaternion(x=float(quat[1]), y=float(quat[2]),
-                                             z=float(quat[3]), w=float(quat[0])))
+    return fm.Pose(
+        position=fm.Vector3(x=float(pos[0]), y=float(pos[1]), z=float(pos[2])),
+        orientation=fm.Quaternion(x=float(quat[1]), y=float(quat[2]), z=float(quat[3]), w=float(quat[0])),
+    )
 
 
 def geom_rgba(model, g: int) -> tuple[float, float, float, float]:
@@ -183,7 +196,7 @@ def geom_rgba(model, g: int) -> tuple[float, float, float, float]:
         n = int(model.tex_nchannel[tex])
         adr = int(model.tex_adr[tex])
         size = int(model.tex_width[tex]) * int(model.tex_height[tex]) * n
-        pix = np.asarray(model.tex_data[adr:adr + size], dtype=np.float64).reshape(-1, n)
+        pix = np.asarray(model.tex_data[adr : adr + size], dtype=np.float64).reshape(-1, n)
         rgba[:3] *= pix[:, :3].mean(axis=0) / 255.0 if n >= 3 else pix[:, 0].mean() / 255.0
     return tuple(float(v) for v in rgba)
 
@@ -208,46 +221,55 @@ def geom_primitives(model, g: int, *, scale: float = 1.0, rgba=None) -> dict[str
         return fm.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     if gtype == _BOX:
-        out["cubes"].append(fm.CubePrimitive(pose=_pose(pos, quat), size=vec(2 * scale * size),
-                                             color=color))
+        out["cubes"].append(fm.CubePrimitive(pose=_pose(pos, quat), size=vec(2 * scale * size), color=color))
     elif gtype == _PLANE:
         extent = 10.0 * float(model.stat.extent)
         half = [s if s > 0 else extent for s in size[:2]]
         centre = pos + _rotate(quat, np.array([0.0, 0.0, -PLANE_THICKNESS / 2]))
-        out["cubes"].append(fm.CubePrimitive(
-            pose=_pose(centre, quat),
-            size=vec([2 * scale * half[0], 2 * scale * half[1], PLANE_THICKNESS]), color=color))
+        out["cubes"].append(
+            fm.CubePrimitive(
+                pose=_pose(centre, quat),
+                size=vec([2 * scale * half[0], 2 * scale * half[1], PLANE_THICKNESS]),
+                color=color,
+            )
+        )
     elif gtype == _SPHERE:
         d = 2 * scale * size[0]
-        out["spheres"].append(fm.SpherePrimitive(pose=_pose(pos, quat), size=vec([d, d, d]),
-                                                 color=color))
+        out["spheres"].append(fm.SpherePrimitive(pose=_pose(pos, quat), size=vec([d, d, d]), color=color))
     elif gtype == _ELLIPSOID:
-        out["spheres"].append(fm.SpherePrimitive(pose=_pose(pos, quat), size=vec(2 * scale * size),
-                                                 color=color))
+        out["spheres"].append(fm.SpherePrimitive(pose=_pose(pos, quat), size=vec(2 * scale * size), color=color))
     elif gtype == _CYLINDER:
         d, h = 2 * scale * size[0], 2 * scale * size[1]
-        out["cylinders"].append(fm.CylinderPrimitive(pose=_pose(pos, quat), size=vec([d, d, h]),
-                                                     bottom_scale=1.0, top_scale=1.0, color=color))
+        out["cylinders"].append(
+            fm.CylinderPrimitive(
+                pose=_pose(pos, quat), size=vec([d, d, h]), bottom_scale=1.0, top_scale=1.0, color=color
+            )
+        )
     elif gtype == _CAPSULE:
         d, half = 2 * scale * size[0], size[1]  # the length is not scaled: caps stay inside
-        out["cylinders"].append(fm.CylinderPrimitive(
-            pose=_pose(pos, quat), size=vec([d, d, 2 * half]), bottom_scale=1.0, top_scale=1.0,
-            color=color))
+        out["cylinders"].append(
+            fm.CylinderPrimitive(
+                pose=_pose(pos, quat), size=vec([d, d, 2 * half]), bottom_scale=1.0, top_scale=1.0, color=color
+            )
+        )
         for sign in (-1.0, 1.0):
             cap = pos + _rotate(quat, np.array([0.0, 0.0, sign * half]))
-            out["spheres"].append(fm.SpherePrimitive(pose=_pose(cap, quat), size=vec([d, d, d]),
-                                                     color=color))
+            out["spheres"].append(fm.SpherePrimitive(pose=_pose(cap, quat), size=vec([d, d, d]), color=color))
     return out
 
 
 def _visible(model, g: int) -> bool:
-    return int(model.geom_group[g]) < VISIBLE_GROUPS and float(model.geom_rgba[g][3]) > 0 \
+    return (
+        int(model.geom_group[g]) < VISIBLE_GROUPS
+        and float(model.geom_rgba[g][3]) > 0
         and int(model.geom_type[g]) in _DRAWN
+    )
 
 
 # ---------------------------------------------------------------------------
 # the stream
 # ---------------------------------------------------------------------------
+
 
 class SceneStream:
     """The scene channels of one run: :meth:`channels`, :meth:`initial`, :meth:`on_chunk`.
@@ -262,8 +284,7 @@ class SceneStream:
     ``bytes`` payload per entry.
     """
 
-    def __init__(self, model, plant_name: str, *, rate_hz: float = DEFAULT_RATE_HZ,
-                 ghost: bool = True):
+    def __init__(self, model, plant_name: str, *, rate_hz: float = DEFAULT_RATE_HZ, ghost: bool = True):
         from umsnn_mj.plants import get_plant
 
         self._mj = mujoco
@@ -281,8 +302,10 @@ class SceneStream:
         self.body_frames = [WORLD_FRAME] + [model.body(b).name or f"body{b}" for b in range(1, nb)]
         self.moving = [b for b in range(1, nb) if int(model.body_weldid[b]) != 0]
         self.parents = [int(model.body_parentid[b]) for b in range(nb)]
-        self.ref_frames = [self.body_frames[b] if (b == 0 or b not in self.moving)
-                           else REF_PREFIX + self.body_frames[b] for b in range(nb)]
+        self.ref_frames = [
+            self.body_frames[b] if (b == 0 or b not in self.moving) else REF_PREFIX + self.body_frames[b]
+            for b in range(nb)
+        ]
 
     @property
     def rate_hz(self) -> float:
@@ -294,8 +317,7 @@ class SceneStream:
         """(topic, schema_name, schema_encoding, schema_data) of every scene channel;
         messages are ``protobuf`` encoded."""
         fm = _fg()
-        types = {TF_TOPIC: fm.FrameTransforms, SCENE_TOPIC: fm.SceneUpdate,
-                 REFERENCE_SCENE_TOPIC: fm.SceneUpdate}
+        types = {TF_TOPIC: fm.FrameTransforms, SCENE_TOPIC: fm.SceneUpdate, REFERENCE_SCENE_TOPIC: fm.SceneUpdate}
         out = []
         for topic in self.topics():
             s = types[topic].get_schema()
@@ -320,11 +342,20 @@ class SceneStream:
                     prims[kind].extend(items)
             if not names:
                 continue
-            meta = [fm.KeyValuePair(key="body", value=self.body_frames[b]),
-                    fm.KeyValuePair(key="geoms", value=",".join(names))]
-            out.append(fm.SceneEntity(timestamp=stamp, frame_id=frames[b],
-                                      id=prefix + self.body_frames[b], frame_locked=True,
-                                      metadata=meta, **prims))
+            meta = [
+                fm.KeyValuePair(key="body", value=self.body_frames[b]),
+                fm.KeyValuePair(key="geoms", value=",".join(names)),
+            ]
+            out.append(
+                fm.SceneEntity(
+                    timestamp=stamp,
+                    frame_id=frames[b],
+                    id=prefix + self.body_frames[b],
+                    frame_locked=True,
+                    metadata=meta,
+                    **prims,
+                )
+            )
         return out
 
     def scene_update(self, *, reference: bool = False, t0: float = 0.0) -> bytes:
@@ -332,11 +363,9 @@ class SceneStream:
         included) or, with ``reference``, of the ghost (moving bodies)."""
         fm = _fg()
         if reference:
-            ents = self._entities(self.moving, self.ref_frames, REF_PREFIX, GHOST_SCALE,
-                                  GHOST_RGBA, t0)
+            ents = self._entities(self.moving, self.ref_frames, REF_PREFIX, GHOST_SCALE, GHOST_RGBA, t0)
         else:
-            ents = self._entities(range(self.model.nbody), self.body_frames, "plant/", 1.0,
-                                  None, t0)
+            ents = self._entities(range(self.model.nbody), self.body_frames, "plant/", 1.0, None, t0)
         return fm.SceneUpdate(entities=ents).encode()
 
     def initial(self, t0: float = 0.0) -> list[tuple[str, np.ndarray, list[bytes]]]:
@@ -359,8 +388,7 @@ class SceneStream:
         if len(t) == 0:
             return []
         q = np.asarray(q, dtype=np.float64).reshape(len(t), -1)
-        q_d = np.full_like(q, np.nan) if q_d is None else \
-            np.asarray(q_d, dtype=np.float64).reshape(len(t), -1)
+        q_d = np.full_like(q, np.nan) if q_d is None else np.asarray(q_d, dtype=np.float64).reshape(len(t), -1)
         q, self._last_q = _ffill_rows(q, self._last_q)
         q_d, self._last_qd = _ffill_rows(q_d, self._last_qd)
         idx = self.clock.select(t)
@@ -426,15 +454,20 @@ class SceneStream:
         for k, ns in enumerate(np.asarray(log_time_ns, dtype=np.uint64).tolist()):
             stamp = _timestamp(ns)
             tfs = []
-            for (frames, bodies, pos, quat), names in zip(sets, rows):
+            for (_frames, _bodies, pos, quat), names in zip(sets, rows):
                 pk, qk = pos[k].tolist(), quat[k].tolist()
                 for j, (parent, child) in enumerate(names):
                     x, y, z = pk[j]
                     w, qx, qy, qz = qk[j]
-                    tfs.append(fm.FrameTransform(
-                        timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
-                        translation=fm.Vector3(x=x, y=y, z=z),
-                        rotation=fm.Quaternion(x=qx, y=qy, z=qz, w=w)))
+                    tfs.append(
+                        fm.FrameTransform(
+                            timestamp=stamp,
+                            parent_frame_id=parent,
+                            child_frame_id=child,
+                            translation=fm.Vector3(x=x, y=y, z=z),
+                            rotation=fm.Quaternion(x=qx, y=qy, z=qz, w=w),
+                        )
+                    )
             out.append(fm.FrameTransforms(transforms=tfs).encode())
         return out
 
@@ -453,8 +486,9 @@ def register(writer, stream: SceneStream) -> dict[str, int]:
     """``writer.add_channel`` for every scene channel; returns topic -> channel id."""
     ids = {}
     for topic, name, enc, data in stream.channels():
-        ids[topic] = writer.add_channel(topic, schema_name=name, schema_encoding=enc,
-                                        schema_data=data, message_encoding=_ENCODING)
+        ids[topic] = writer.add_channel(
+            topic, schema_name=name, schema_encoding=enc, schema_data=data, message_encoding=_ENCODING
+        )
     return ids
 
 

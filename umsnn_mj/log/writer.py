@@ -82,8 +82,13 @@ STATUS_METADATA = "status"
 JSON_KEY = "json"  # metadata records hold one key: the JSON text of the dict
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # uncompressed bytes, as the mcap Writer's default
 _MESSAGE_HEADER = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
-_MEDIA_TYPES = {".xml": "application/xml", ".json": "application/json", ".txt": "text/plain",
-                ".yaml": "application/yaml", ".csv": "text/csv"}
+_MEDIA_TYPES = {
+    ".xml": "application/xml",
+    ".json": "application/json",
+    ".txt": "text/plain",
+    ".yaml": "application/yaml",
+    ".csv": "text/csv",
+}
 
 
 def default_compression() -> str:
@@ -247,9 +252,17 @@ class _NumpyContainer:
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
-        self._stats = Statistics(attachment_count=0, channel_count=0, channel_message_counts={},
-                                 chunk_count=0, message_count=0, metadata_count=0,
-                                 message_start_time=0, message_end_time=0, schema_count=0)
+        self._stats = Statistics(
+            attachment_count=0,
+            channel_count=0,
+            channel_message_counts={},
+            chunk_count=0,
+            message_count=0,
+            metadata_count=0,
+            message_start_time=0,
+            message_end_time=0,
+            schema_count=0,
+        )
 
     def _write(self, data) -> None:
         try:
@@ -262,16 +275,20 @@ class _NumpyContainer:
         self._write(MAGIC + _record(Header(profile="", library=library)))
         self.good_end = self._s.tell()
 
-    def register(self, topic: str, schema_name: str, schema_data: bytes,
-                 schema_encoding: str = proto.SCHEMA_ENCODING,
-                 message_encoding: str = proto.MESSAGE_ENCODING) -> int:
+    def register(
+        self,
+        topic: str,
+        schema_name: str,
+        schema_data: bytes,
+        schema_encoding: str = proto.SCHEMA_ENCODING,
+        message_encoding: str = proto.MESSAGE_ENCODING,
+    ) -> int:
         sid = len(self._schemas) + 1
         schema = Schema(id=sid, name=schema_name, encoding=schema_encoding, data=schema_data)
         self._schemas[sid] = schema
         self._stats.schema_count += 1
         cid = len(self._channels) + 1
-        channel = Channel(id=cid, topic=topic, message_encoding=message_encoding,
-                          schema_id=sid, metadata={})
+        channel = Channel(id=cid, topic=topic, message_encoding=message_encoding, schema_id=sid, metadata={})
         self._channels[cid] = channel
         self._stats.channel_count += 1
         # as the mcap Writer: both records go into the open chunk, in order, and may close it
@@ -295,14 +312,21 @@ class _NumpyContainer:
         rec = _record(att)
         offset = self._s.tell()
         self._write(rec)
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=offset, length=len(rec), create_time=0, log_time=0,
-            data_size=len(data), name=name, media_type=media_type))
+        self._attachment_indexes.append(
+            AttachmentIndex(
+                offset=offset,
+                length=len(rec),
+                create_time=0,
+                log_time=0,
+                data_size=len(data),
+                name=name,
+                media_type=media_type,
+            )
+        )
         self._stats.attachment_count += 1
         self.good_end = self._s.tell()
 
-    def add_records(self, raw: np.ndarray, channel: np.ndarray, log_time: np.ndarray,
-                    size: np.ndarray) -> None:
+    def add_records(self, raw: np.ndarray, channel: np.ndarray, log_time: np.ndarray, size: np.ndarray) -> None:
         """Append Message records: ``raw`` their bytes back to back (uint8), one entry
         per message in ``channel``, ``log_time`` (uint64) and ``size`` (record bytes)."""
         n = len(size)
@@ -364,8 +388,7 @@ class _NumpyContainer:
         parts, pos, k = [], 0, 0
         for cid, m in zip(ids, counts):
             offsets[cid] = index_start + pos
-            parts += [struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + 16 * m, cid, 16 * m),
-                      entries[k:k + m].tobytes()]
+            parts += [struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + 16 * m, cid, 16 * m), entries[k : k + m].tobytes()]
             pos += 15 + 16 * m
             k += m
         self._write(b"".join(parts))  # unbuffered: a killed process keeps every finished chunk
@@ -376,11 +399,19 @@ class _NumpyContainer:
         st.message_count += len(channel)
         for cid, count in zip(ids, counts):  # dict order = order of each channel's first message
             st.channel_message_counts[cid] = st.channel_message_counts.get(cid, 0) + count
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=start_time, message_end_time=end_time,
-            chunk_start_offset=chunk_start, chunk_length=chunk_length, message_index_offsets=offsets,
-            message_index_length=pos, compression=self._compression,
-            compressed_size=stored, uncompressed_size=size))
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start_time,
+                message_end_time=end_time,
+                chunk_start_offset=chunk_start,
+                chunk_length=chunk_length,
+                message_index_offsets=offsets,
+                message_index_length=pos,
+                compression=self._compression,
+                compressed_size=stored,
+                uncompressed_size=size,
+            )
+        )
         self._stats.chunk_count += 1
         self._pieces, self._index, self._count, self._nmsg = [], [], 0, 0
 
@@ -402,8 +433,9 @@ class _NumpyContainer:
             start = b.count
             for r in records:
                 r.write(b)
-            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                        group_length=b.count - start))
+            groups.append(
+                SummaryOffset(group_opcode=opcode, group_start=summary_start + start, group_length=b.count - start)
+            )
 
         group(Opcode.SCHEMA, self._schemas.values())
         group(Opcode.CHANNEL, self._channels.values())
@@ -417,8 +449,11 @@ class _NumpyContainer:
         summary = b.end()
         crc = zlib.crc32(summary)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), crc)
-        self._write(summary + _record(Footer(summary_start=summary_start,
-                                             summary_offset_start=offset_start, summary_crc=crc)) + MAGIC)
+        self._write(
+            summary
+            + _record(Footer(summary_start=summary_start, summary_offset_start=offset_start, summary_crc=crc))
+            + MAGIC
+        )
 
 
 class _McapWriterContainer:
@@ -433,9 +468,14 @@ class _McapWriterContainer:
     def start(self, library: str) -> None:
         self._w.start(profile="", library=library)
 
-    def register(self, topic: str, schema_name: str, schema_data: bytes,
-                 schema_encoding: str = proto.SCHEMA_ENCODING,
-                 message_encoding: str = proto.MESSAGE_ENCODING) -> int:
+    def register(
+        self,
+        topic: str,
+        schema_name: str,
+        schema_data: bytes,
+        schema_encoding: str = proto.SCHEMA_ENCODING,
+        message_encoding: str = proto.MESSAGE_ENCODING,
+    ) -> int:
         sid = self._w.register_schema(name=schema_name, encoding=schema_encoding, data=schema_data)
         return self._w.register_channel(topic=topic, message_encoding=message_encoding, schema_id=sid)
 
@@ -487,9 +527,17 @@ class LogWriter:
     up to the last whole chunk, readable by ``read_log`` as incomplete).
     """
 
-    def __init__(self, path: str | os.PathLike, *, n_alpha: int, config: Mapping,
-                 attachments: Mapping[str, bytes] | None = None, compression: str | None = None,
-                 chunk_size: int = DEFAULT_CHUNK_SIZE, backend: str = "numpy"):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        n_alpha: int,
+        config: Mapping,
+        attachments: Mapping[str, bytes] | None = None,
+        compression: str | None = None,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        backend: str = "numpy",
+    ):
         if isinstance(n_alpha, bool) or not isinstance(n_alpha, (int, np.integer)) or not 1 <= n_alpha <= 15:
             raise ValueError(f"n_alpha must be an integer in 1..15, got {n_alpha!r}")
         if not isinstance(config, Mapping):
@@ -526,8 +574,10 @@ class LogWriter:
             cls = _NumpyContainer if backend == "numpy" else _McapWriterContainer
             self._c = cls(self._stream, compression=compression, chunk_size=chunk_size)
             self._c.start(LIBRARY)
-            self._cid = {topic: self._c.register(topic, proto.message_name(topic),
-                                                 proto.file_descriptor_set(topic)) for topic in TOPICS}
+            self._cid = {
+                topic: self._c.register(topic, proto.message_name(topic), proto.file_descriptor_set(topic))
+                for topic in TOPICS
+            }
             self._c.add_metadata(CONFIG_METADATA, {JSON_KEY: config_json})
             for name, data in attachments.items():
                 self.add_attachment(name, bytes(data))
@@ -545,8 +595,15 @@ class LogWriter:
             media_type = _MEDIA_TYPES.get(os.path.splitext(name)[1].lower(), "application/octet-stream")
         self._c.add_attachment(name, media_type, bytes(data))
 
-    def add_channel(self, topic: str, *, schema_name: str, schema_data: bytes,
-                    schema_encoding: str = "protobuf", message_encoding: str = "protobuf") -> int:
+    def add_channel(
+        self,
+        topic: str,
+        *,
+        schema_name: str,
+        schema_data: bytes,
+        schema_encoding: str = "protobuf",
+        message_encoding: str = "protobuf",
+    ) -> int:
         """Register a channel beyond the fixed topics; returns its id."""
         self._check_open()
         if topic in self._cid:
@@ -573,15 +630,15 @@ class LogWriter:
             head = struct.Struct("<BQHIQQ")
             parts = []
             for i, (t, data) in enumerate(zip(lt.tolist(), payloads)):
-                parts.append(head.pack(Opcode.MESSAGE, _MESSAGE_HEADER + len(data), cid,
-                                       (seq0 + i) & 0xFFFFFFFF, t, t))
+                parts.append(head.pack(Opcode.MESSAGE, _MESSAGE_HEADER + len(data), cid, (seq0 + i) & 0xFFFFFFFF, t, t))
                 parts.append(data)
             raw = np.frombuffer(b"".join(parts), dtype=np.uint8)
             size = np.array([9 + _MESSAGE_HEADER + len(d) for d in payloads], dtype=np.int64)
             self._c.add_records(raw, np.full(len(lt), cid, dtype=np.uint16), lt, size)
         else:
-            self._c.add_messages((cid, t, d, (seq0 + i) & 0xFFFFFFFF)
-                                 for i, (t, d) in enumerate(zip(lt.tolist(), payloads)))
+            self._c.add_messages(
+                (cid, t, d, (seq0 + i) & 0xFFFFFFFF) for i, (t, d) in enumerate(zip(lt.tolist(), payloads))
+            )
         self._extra_seq[topic] += len(lt)
 
     def write_steps(self, t: np.ndarray, data: Mapping[str, Mapping[str, np.ndarray]]) -> None:
@@ -641,9 +698,22 @@ class LogWriter:
         if topics not in self._rows:
             spec = []
             for topic in topics:
-                spec.append((topic, np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"),
-                                              ("seq", "<u4"), ("lt", "<u8"), ("pt", "<u8"),
-                                              ("msg", self._codecs[topic].dtype)])))
+                spec.append(
+                    (
+                        topic,
+                        np.dtype(
+                            [
+                                ("op", "u1"),
+                                ("len", "<u8"),
+                                ("ch", "<u2"),
+                                ("seq", "<u4"),
+                                ("lt", "<u8"),
+                                ("pt", "<u8"),
+                                ("msg", self._codecs[topic].dtype),
+                            ]
+                        ),
+                    )
+                )
             dtype = np.dtype(spec)
             template = np.zeros((), dtype=dtype)
             for topic in topics:
@@ -673,8 +743,13 @@ class LogWriter:
         if not np.all(np.isfinite(t)) or t.min() < 0.0:
             raise ValueError("t must be finite and >= 0 (log_time is t in unsigned ns)")
         if self.backend != "numpy":
-            views = {tp: {f.name: rows[:, cols[(tp, f.name)]] if f.repeated else rows[:, cols[(tp, f.name)].start]
-                          for f in self._codecs[tp].fields} for tp in TOPICS}
+            views = {
+                tp: {
+                    f.name: rows[:, cols[(tp, f.name)]] if f.repeated else rows[:, cols[(tp, f.name)].start]
+                    for f in self._codecs[tp].fields
+                }
+                for tp in TOPICS
+            }
             self.write_steps(t, views)
             return
         plan = self._rows_plan(cols)
@@ -715,12 +790,16 @@ class LogWriter:
                 src.append(8 * sl.start)
                 dst.append(msg + mdt.fields[f.name][1])
                 nbytes.append(8 * f.size)
-        plan = (np.ascontiguousarray(template), np.array(src, dtype=np.int64),
-                np.array(dst, dtype=np.int64), np.array(nbytes, dtype=np.int64),
-                np.array(lt_off, dtype=np.int64),
-                np.array(seq_off, dtype=np.int64),
-                np.array([self._cid[tp] for tp in topics], dtype=np.uint16),
-                np.array([9 + _MESSAGE_HEADER + self._codecs[tp].size for tp in topics], dtype=np.int64))
+        plan = (
+            np.ascontiguousarray(template),
+            np.array(src, dtype=np.int64),
+            np.array(dst, dtype=np.int64),
+            np.array(nbytes, dtype=np.int64),
+            np.array(lt_off, dtype=np.int64),
+            np.array(seq_off, dtype=np.int64),
+            np.array([self._cid[tp] for tp in topics], dtype=np.uint16),
+            np.array([9 + _MESSAGE_HEADER + self._codecs[tp].size for tp in topics], dtype=np.int64),
+        )
         self._rows[("rows", key)] = plan
         return plan
 
@@ -752,15 +831,15 @@ class LogWriter:
             codec = self._codecs[topic]
             buf = codec.encode(t, values[topic]).tobytes()
             s = codec.size
-            out.append((self._cid[topic], self._seq[topic], [buf[i * s:(i + 1) * s] for i in range(n)]))
+            out.append((self._cid[topic], self._seq[topic], [buf[i * s : (i + 1) * s] for i in range(n)]))
         return out
 
     def _write_mcap(self, topics, t, log_time, values):
         per_topic = self._encode_messages(topics, t, values)
         lts = log_time.tolist()
         self._c.add_messages(
-            (cid, lts[i], msgs[i], (seq0 + i) & 0xFFFFFFFF)
-            for i in range(len(t)) for cid, seq0, msgs in per_topic)
+            (cid, lts[i], msgs[i], (seq0 + i) & 0xFFFFFFFF) for i in range(len(t)) for cid, seq0, msgs in per_topic
+        )
 
     # -- ending
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Callable
 
 import numpy as np
 
@@ -75,8 +74,10 @@ class Plant:
         if aid < 0:
             from umsnn_mj.errors import ModelError
 
-            raise ModelError(f"model has no actuator named {self.actuator!r} (plant {self.name}): "
-                             f"add <motor name=\"{self.actuator}\" joint=\"{self.joints[0]}\"/> to <actuator>")
+            raise ModelError(
+                f"model has no actuator named {self.actuator!r} (plant {self.name}): "
+                f'add <motor name="{self.actuator}" joint="{self.joints[0]}"/> to <actuator>'
+            )
         return aid
 
 

@@ -79,17 +79,13 @@ class ManipulatorParams:
             if not np.isfinite(getattr(self, name)):
                 raise ConfigError(f"params.{name} must be finite")
         if self.gravity not in GRAVITY_MODES:
-            raise ConfigError(
-                f"params.gravity = {self.gravity!r}: allowed {', '.join(GRAVITY_MODES)}"
-            )
+            raise ConfigError(f"params.gravity = {self.gravity!r}: allowed {', '.join(GRAVITY_MODES)}")
 
     @classmethod
-    def rod_inertia(cls, **kw) -> "ManipulatorParams":
+    def rod_inertia(cls, **kw) -> ManipulatorParams:
         """The paper's other reading: I_i = m_i l_i^2 / 12 (= 0.375 kg m^2)."""
         base = cls(**kw)
-        return dataclasses.replace(
-            base, I1=base.m1 * base.l1**2 / 12.0, I2=base.m2 * base.l2**2 / 12.0
-        )
+        return dataclasses.replace(base, I1=base.m1 * base.l1**2 / 12.0, I2=base.m2 * base.l2**2 / 12.0)
 
     @property
     def g_eff(self) -> float:
@@ -138,9 +134,7 @@ def bias(q, qd, p: ManipulatorParams) -> np.ndarray:
 
 def friction(qd, p: ManipulatorParams) -> np.ndarray:
     """Fv qd + Fc(qd) of eq (50): viscous plus Coulomb c_i sgn(qd_i)."""
-    return np.array(
-        [p.fv1 * qd[0] + p.c1 * np.sign(qd[0]), p.fv2 * qd[1] + p.c2 * np.sign(qd[1])]
-    )
+    return np.array([p.fv1 * qd[0] + p.c1 * np.sign(qd[0]), p.fv2 * qd[1] + p.c2 * np.sign(qd[1])])
 
 
 def disturbance(t: float, p: ManipulatorParams) -> np.ndarray:
@@ -182,15 +176,22 @@ def regressor_c_into(q, qd, rho, rho_dot, g, Y):
 def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
     """Y_c of :func:`regressor_c_into`, shape (5,)."""
     Y = np.empty(5)
-    regressor_c_into(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                     np.asarray(rho, dtype=float), np.asarray(rho_dot, dtype=float), float(g), Y)
+    regressor_c_into(
+        np.asarray(q, dtype=float),
+        np.asarray(qd, dtype=float),
+        np.asarray(rho, dtype=float),
+        np.asarray(rho_dot, dtype=float),
+        float(g),
+        Y,
+    )
     return Y
 
 
 def pack_params(p: ManipulatorParams) -> np.ndarray:
     """The parameters as the compiled functions read them (:func:`chi_packed`, :func:`terms`)."""
-    return np.array([p.m1, p.m2, p.l1, p.lc1, p.lc2, p.I1, p.I2, p.fv1, p.fv2, p.c1, p.c2,
-                     p.g_eff, p.a1, p.a2, p.dist_freq])
+    return np.array(
+        [p.m1, p.m2, p.l1, p.lc1, p.lc2, p.I1, p.I2, p.fv1, p.fv2, p.c1, p.c2, p.g_eff, p.a1, p.a2, p.dist_freq]
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -202,8 +203,14 @@ def chi_packed(q, qd, rho, rho_dot, pk):
     a3 = I2 + m2 * lc2 * lc2
     d21 = a2 * np.cos(q[1]) + a3
     h = a2 * np.sin(q[1])
-    return (d21 * rho_dot[0] + a3 * rho_dot[1] + h * qd[0] * rho[0]
-            + m2 * lc2 * g * np.cos(q[0] + q[1]) + fv2 * qd[1] + c2 * np.sign(qd[1]))
+    return (
+        d21 * rho_dot[0]
+        + a3 * rho_dot[1]
+        + h * qd[0] * rho[0]
+        + m2 * lc2 * g * np.cos(q[0] + q[1])
+        + fv2 * qd[1]
+        + c2 * np.sign(qd[1])
+    )
 
 
 def chi(q, qd, rho, rho_dot, p: ManipulatorParams) -> np.ndarray:
@@ -224,8 +231,20 @@ def terms(q, qd, pk, out):
     """D (out[0:4]: d11, d12, d21, d22) and h = C qdot + G + F(qdot) (out[4:6]) on packed
     parameters, for laws that use the nominal model (tests/test_plants.py checks them against
     mass_matrix, bias and friction)."""
-    m1, m2, l1, lc1, lc2, I1, I2, fv1, fv2, c1, c2, g = (pk[0], pk[1], pk[2], pk[3], pk[4], pk[5],
-                                                         pk[6], pk[7], pk[8], pk[9], pk[10], pk[11])
+    m1, m2, l1, lc1, lc2, I1, I2, fv1, fv2, c1, c2, g = (
+        pk[0],
+        pk[1],
+        pk[2],
+        pk[3],
+        pk[4],
+        pk[5],
+        pk[6],
+        pk[7],
+        pk[8],
+        pk[9],
+        pk[10],
+        pk[11],
+    )
     a0 = m2 * (l1 * l1 + lc2 * lc2) + m1 * lc1 * lc1 + I1 + I2
     a1 = m2 * lc2 * l1
     a2 = I2 + m2 * lc2 * lc2
@@ -236,14 +255,30 @@ def terms(q, qd, pk, out):
     out[3] = a2
     hh = m2 * lc2 * l1 * np.sin(q[1])
     g12 = m2 * lc2 * g * np.cos(q[0] + q[1])
-    out[4] = (-hh * qd[1]) * qd[0] + (-hh * (qd[0] + qd[1])) * qd[1] \
-        + (m2 * l1 + m1 * lc1) * g * np.cos(q[0]) + g12 + fv1 * qd[0] + c1 * np.sign(qd[0])
+    out[4] = (
+        (-hh * qd[1]) * qd[0]
+        + (-hh * (qd[0] + qd[1])) * qd[1]
+        + (m2 * l1 + m1 * lc1) * g * np.cos(q[0])
+        + g12
+        + fv1 * qd[0]
+        + c1 * np.sign(qd[0])
+    )
     out[5] = (hh * qd[0]) * qd[0] + g12 + fv2 * qd[1] + c2 * np.sign(qd[1])
 
 
-def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: ManipulatorParams,
-                            *, with_friction: bool, with_disturbance: bool,
-                            friction_eps: float = 0.0) -> float:
+def passive_reference_accel(
+    q1d,
+    q1d_dot,
+    q1d_ddot,
+    q2d,
+    q2d_dot,
+    t,
+    p: ManipulatorParams,
+    *,
+    with_friction: bool,
+    with_disturbance: bool,
+    friction_eps: float = 0.0,
+) -> float:
     """q2d_ddot from the constraint eq (51): the passive row of eq (50) along the reference,
 
         D21 q1d_ddot + D22 q2d_ddot + C21 q1d_dot + G2 [+ fv2 q2d_dot + c2 sgn(q2d_dot)] [+ tau_d2] = 0.
@@ -253,8 +288,11 @@ def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: Manipula
     """
     a2 = p.m2 * p.lc2 * p.l1
     a3 = p.I2 + p.m2 * p.lc2**2
-    rest = ((a2 * math.cos(q2d) + a3) * q1d_ddot + a2 * math.sin(q2d) * q1d_dot * q1d_dot
-            + p.m2 * p.lc2 * p.g_eff * math.cos(q1d + q2d))
+    rest = (
+        (a2 * math.cos(q2d) + a3) * q1d_ddot
+        + a2 * math.sin(q2d) * q1d_dot * q1d_dot
+        + p.m2 * p.lc2 * p.g_eff * math.cos(q1d + q2d)
+    )
     if with_friction:
         if friction_eps > 0:
             rest += p.fv2 * q2d_dot + p.c2 * math.tanh(q2d_dot / friction_eps)
@@ -265,8 +303,15 @@ def passive_reference_accel(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, p: Manipula
     return -rest / a3
 
 
-def load_model(p: ManipulatorParams | None = None, *, path=None, timestep: float | None = None,
-               integrator: str | None = None, return_xml: bool = False, motor_limit: bool = True):
+def load_model(
+    p: ManipulatorParams | None = None,
+    *,
+    path=None,
+    timestep: float | None = None,
+    integrator: str | None = None,
+    return_xml: bool = False,
+    motor_limit: bool = True,
+):
     """Compile the MJCF with ``p`` applied through MjSpec (masses, inertias, friction, gravity)."""
     from umsnn_mj.models import compile_spec, find, integrator_enum, load_spec, model_path
 
@@ -294,4 +339,3 @@ def load_model(p: ManipulatorParams | None = None, *, path=None, timestep: float
         spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)
     model = compile_spec(spec, path)
     return (model, spec.to_xml()) if return_xml else model
-

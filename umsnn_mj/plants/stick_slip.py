@@ -171,8 +171,7 @@ def stick_slip_run(x, v, t, P, F, mass, fv, out_x, out_v, out_a):
     return x, v, breaks
 
 
-def forcing(theta, theta_dot, theta_ddot, p: cart.VibroCartParams, *, normal: str = "dynamic",
-            extra=0.0):
+def forcing(theta, theta_dot, theta_ddot, p: cart.VibroCartParams, *, normal: str = "dynamic", extra=0.0):
     """Drive P (plus ``extra``, e.g. -tau_dn) and friction limit F = mu max(N, 0), arrays or scalars.
 
     normal = "dynamic": N from :func:`~umsnn_mj.plants.vibro_cart.normal_force`; "static": (M + m) g.
@@ -189,8 +188,9 @@ def forcing(theta, theta_dot, theta_ddot, p: cart.VibroCartParams, *, normal: st
     return np.asarray(P, dtype=float), np.asarray(F, dtype=float)
 
 
-def integrate(t, theta, theta_dot, theta_ddot, p: cart.VibroCartParams, *, x0=0.0, v0=0.0,
-              normal: str = "dynamic", extra=0.0):
+def integrate(
+    t, theta, theta_dot, theta_ddot, p: cart.VibroCartParams, *, x0=0.0, v0=0.0, normal: str = "dynamic", extra=0.0
+):
     """x, x_dot, x_ddot on the grid t and the number of slides started, for a prescribed theta(t)."""
     t = np.ascontiguousarray(t, dtype=float)
     P, F = forcing(theta, theta_dot, theta_ddot, p, normal=normal, extra=extra)

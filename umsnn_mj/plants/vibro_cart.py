@@ -73,10 +73,7 @@ class VibroCartParams:
             if not np.isfinite(getattr(self, name)):
                 raise ConfigError(f"params.{name} must be finite")
         if self.friction_model not in FRICTION_MODELS:
-            raise ConfigError(
-                f"params.friction_model = {self.friction_model!r}: "
-                f"allowed {', '.join(FRICTION_MODELS)}"
-            )
+            raise ConfigError(f"params.friction_model = {self.friction_model!r}: allowed {', '.join(FRICTION_MODELS)}")
 
     @property
     def coulomb_force(self) -> float:
@@ -149,9 +146,7 @@ def normal_force(theta, theta_dot, theta_ddot, p: VibroCartParams) -> float:
     The bob sits at height l cos(theta) above the hinge, so
     N = (M + m) g - m l (sin(theta) theta_ddot + cos(theta) theta_dot^2).
     """
-    return (p.M + p.m) * p.g - p.m * p.l * (
-        np.sin(theta) * theta_ddot + np.cos(theta) * theta_dot**2
-    )
+    return (p.M + p.m) * p.g - p.m * p.l * (np.sin(theta) * theta_ddot + np.cos(theta) * theta_dot**2)
 
 
 def drive_force(theta, theta_dot, theta_ddot, p: VibroCartParams) -> float:
@@ -178,8 +173,14 @@ def regressor_c_into(q, qd, rho, rho_dot, g, Y):
 def regressor_c(q, qd, rho, rho_dot, g: float) -> np.ndarray:
     """Y_c of :func:`regressor_c_into`, shape (4,)."""
     Y = np.empty(4)
-    regressor_c_into(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                     np.asarray(rho, dtype=float), np.asarray(rho_dot, dtype=float), float(g), Y)
+    regressor_c_into(
+        np.asarray(q, dtype=float),
+        np.asarray(qd, dtype=float),
+        np.asarray(rho, dtype=float),
+        np.asarray(rho_dot, dtype=float),
+        float(g),
+        Y,
+    )
     return Y
 
 
@@ -193,8 +194,13 @@ def chi_packed(q, qd, rho, rho_dot, pk):
     """chi(z) of eq (22), the cart row of D rho_dot + C rho + F, on packed parameters (the
     static-normal-force Coulomb term; tests/test_plants.py checks it against the matrices)."""
     M, m, l, g, mu, fv = pk[0], pk[1], pk[2], pk[3], pk[4], pk[7]
-    return (-m * l * np.cos(q[0]) * rho_dot[0] + (M + m) * rho_dot[1] + m * l * np.sin(q[0]) * qd[0] * rho[0]
-            + fv * qd[1] + mu * (M + m) * g * np.sign(qd[1]))
+    return (
+        -m * l * np.cos(q[0]) * rho_dot[0]
+        + (M + m) * rho_dot[1]
+        + m * l * np.sin(q[0]) * qd[0] * rho[0]
+        + fv * qd[1]
+        + mu * (M + m) * g * np.sign(qd[1])
+    )
 
 
 def chi(q, qd, rho, rho_dot, p: VibroCartParams) -> np.ndarray:
@@ -243,8 +249,11 @@ def cart_contact_geoms(model) -> list[str]:
     import mujoco
 
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cart")
-    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(model.ngeom)
-            if model.geom_bodyid[g] == body and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    return [
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == body and (model.geom_contype[g] or model.geom_conaffinity[g])
+    ]
 
 
 def _set_contact(spec, contact: str, mu: float, path) -> None:
@@ -266,19 +275,34 @@ def _set_contact(spec, contact: str, mu: float, path) -> None:
 
     gtype = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE}
     for i, where in enumerate(shape[1]):
-        g = cart.add_geom(name=f"{CONTACT_GEOM}{i}", type=gtype[shape[0]], mass=0.0, group=3,
-                          size=[CONTACT_RADIUS, 0.0, 0.0], friction=[mu, 0.005, 0.0001])
+        g = cart.add_geom(
+            name=f"{CONTACT_GEOM}{i}",
+            type=gtype[shape[0]],
+            mass=0.0,
+            group=3,
+            size=[CONTACT_RADIUS, 0.0, 0.0],
+            friction=[mu, 0.005, 0.0001],
+        )
         if len(where) == 6:
             g.fromto = list(where)
         else:
             g.pos = list(where)
 
 
-def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float | None = None,
-               integrator: str | None = None, noslip_iterations: int | None = None,
-               cone: str | None = None, contact: str | None = None,
-               iterations: int | None = None, tolerance: float | None = None,
-               return_xml: bool = False, motor_limit: bool = True):
+def load_model(
+    p: VibroCartParams | None = None,
+    *,
+    path=None,
+    timestep: float | None = None,
+    integrator: str | None = None,
+    noslip_iterations: int | None = None,
+    cone: str | None = None,
+    contact: str | None = None,
+    iterations: int | None = None,
+    tolerance: float | None = None,
+    return_xml: bool = False,
+    motor_limit: bool = True,
+):
     """Compile the MJCF of ``p.friction_model`` with ``p`` applied through MjSpec.
 
     The numerics options default to the MJCF's; ``contact`` (a key of :data:`CONTACTS`)
@@ -304,8 +328,7 @@ def load_model(p: VibroCartParams | None = None, *, path=None, timestep: float |
     if p.friction_model == "coulomb":
         slide.frictionloss = p.coulomb_force
         if contact is not None:
-            raise ConfigError("contact: the coulomb variant has no floor contact "
-                              "(it needs friction_model=contact)")
+            raise ConfigError("contact: the coulomb variant has no floor contact (it needs friction_model=contact)")
     else:
         for name in ("cart", "floor"):
             geom = find(spec.geom, name, "geom", path)

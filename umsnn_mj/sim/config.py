@@ -23,8 +23,7 @@ from umsnn_mj.errors import ConfigError
 from umsnn_mj.models import INTEGRATORS
 from umsnn_mj.plants import get_plant
 from umsnn_mj.plants.manipulator import ManipulatorParams
-from umsnn_mj.plants.vibro_cart import VibroCartParams
-from umsnn_mj.sim.reference import CartReferenceConfig, ManipulatorReferenceConfig
+from umsnn_mj.sim.reference import ManipulatorReferenceConfig
 
 
 @dataclass(frozen=True)
@@ -36,7 +35,7 @@ class SimConfig:
     integrator: typing.Literal["euler", "rk4", "implicit", "implicitfast"] = "rk4"  # MuJoCo's integrator
     control_every: int = 1  # physics steps per control step (control period = timestep * this)
     disturbance: bool = True  # apply tau_d(t) through qfrc_applied
-    motor_limit: bool = True  # the MJCF motor's ctrlrange limits the torque (MuJoCo clamps ctrl); false: unlimited, as the paper's model
+    motor_limit: bool = True  # the MJCF motor's ctrlrange limits the torque; false: unlimited, as the paper's
     tau_max: float = 1e4  # N m, |tau| beyond this stops the run as diverged
     state_max: float = 1e3  # |q| or |qdot| beyond this stops the run as diverged
     settle_time: float = 4.0  # s, metrics after this window (the paper: "after about 4 s")
@@ -109,14 +108,13 @@ class PerturbConfig:
 class LogConfig:
     """What the MCAP log keeps. Metrics always come from every control step."""
 
-    rate_hz: typing.Union[float, typing.Literal["full"]] = 1000.0  # Hz, exact samples; "full" = every control step
+    rate_hz: float | typing.Literal["full"] = 1000.0  # Hz, exact samples; "full" = every control step
     scene: bool = True  # Foxglove 3D scene in the log: /tf (bodies, reference ghost), /scene
     scene_rate_hz: float = 60.0  # Hz, frames of /tf (the video's frame rate), from logged samples
 
     def __post_init__(self) -> None:
         r = self.rate_hz
-        if r != "full" and (isinstance(r, bool) or not isinstance(r, (int, float))
-                            or not math.isfinite(r) or r <= 0):
+        if r != "full" and (isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r <= 0):
             raise ConfigError(f"log.rate_hz = {r!r}: a rate in Hz > 0, or full (every control step)")
         if not (math.isfinite(self.scene_rate_hz) and self.scene_rate_hz > 0):
             raise ConfigError(f"log.scene_rate_hz = {self.scene_rate_hz!r}: a rate in Hz > 0")
@@ -138,7 +136,9 @@ class RunConfig:
     seed: int = 0  # the run's seed (recorded; randomised studies and perturbations draw from it)
     params: Any = field(default_factory=ManipulatorParams)  # nominal plant (the designer's model)
     model_error_pct: dict = field(default_factory=dict)  # field -> % error applied to MuJoCo only
-    law: str = "adaptive-nn"  # adaptive-nn (the paper's), pd, computed-torque, an entry point, file.py:Class, module:Class
+    law: str = (
+        "adaptive-nn"  # adaptive-nn (the paper's), pd, computed-torque, an entry point, file.py:Class, module:Class
+    )
     law_params: dict = field(default_factory=dict)  # a non-built-in law's parameters (--set law.<field>)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
@@ -161,8 +161,9 @@ class RunConfig:
         if spec.section == "law_params":
             spec.params(self)  # unknown or bad law.<field> values: one line
         elif self.law_params:
-            raise ConfigError(f"law_params {sorted(self.law_params)}: law {self.law} keeps its "
-                              f"parameters in {spec.section}.*")
+            raise ConfigError(
+                f"law_params {sorted(self.law_params)}: law {self.law} keeps its parameters in {spec.section}.*"
+            )
         if not isinstance(self.params, plant.params_cls):
             raise ConfigError(f"params must be {plant.params_cls.__name__} for plant {self.plant}")
         ref_cls = plant.reference_cls
@@ -179,11 +180,14 @@ class RunConfig:
             if len(v) != 2 or not all(np.isfinite(x) for x in v):
                 raise ConfigError(f"{name} = {v!r}: two finite numbers")
         if self.controller.wrap_qn and not plant.passive_revolute:
-            raise ConfigError(f"controller.wrap_qn = true: only for a revolute passive joint (the arm), "
-                              f"not for {self.plant}'s slide")
+            raise ConfigError(
+                f"controller.wrap_qn = true: only for a revolute passive joint (the arm), not for {self.plant}'s slide"
+            )
         if self.mjcf and self.model_error_pct and not self.mjcf_params:
-            raise ConfigError("model_error_pct with mjcf: your MJCF is the simulated plant as written; "
-                              "add mjcf_params=true (--mjcf-params) to apply params and the errors to it")
+            raise ConfigError(
+                "model_error_pct with mjcf: your MJCF is the simulated plant as written; "
+                "add mjcf_params=true (--mjcf-params) to apply params and the errors to it"
+            )
         if self.mjcf_params and not self.mjcf:
             raise ConfigError("mjcf_params = true: only with mjcf (the shipped models always carry params)")
         if not isinstance(self.seed, int) or self.seed < 0:
@@ -236,7 +240,7 @@ def from_dict(d: dict) -> RunConfig:
     return RunConfig(**kw)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _hints(cls) -> dict:
     """typing.get_type_hints, cached (it costs ~1 ms and sweeps build thousands of configs)."""
     return typing.get_type_hints(cls)
@@ -314,9 +318,15 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     d = cfg.to_dict()
     top_hints = _hints(RunConfig)
-    sections = {"params": type(cfg.params), "controller": ControllerConfig,
-                "reference": type(cfg.reference), "sim": SimConfig, "baseline": BaselineConfig,
-                "log": LogConfig, "perturb": PerturbConfig}
+    sections = {
+        "params": type(cfg.params),
+        "controller": ControllerConfig,
+        "reference": type(cfg.reference),
+        "sim": SimConfig,
+        "baseline": BaselineConfig,
+        "log": LogConfig,
+        "perturb": PerturbConfig,
+    }
     items = list(items)
     items.sort(key=lambda kv: kv[0] != "law")  # the law first: law.<field> keys depend on it
     for key, raw in items:
@@ -352,8 +362,10 @@ def apply_overrides(cfg: RunConfig, overrides: list[str] | dict) -> RunConfig:
                 continue
             d[parts[0]] = _to_jsonable(_coerce(raw, top_hints[parts[0]], key))
         else:
-            allowed = ("params.*, controller.*, baseline.*, reference.*, sim.*, log.*, perturb.*, "
-                       "model_error_pct.*, law, law.*, seed, q0, qd0, mjcf, mjcf_params")
+            allowed = (
+                "params.*, controller.*, baseline.*, reference.*, sim.*, log.*, perturb.*, "
+                "model_error_pct.*, law, law.*, seed, q0, qd0, mjcf, mjcf_params"
+            )
             raise ConfigError(f"unknown key {key!r}: allowed {allowed}")
     return from_dict(d)
 

@@ -21,7 +21,7 @@ from umsnn_mj.sim.config import RunConfig, _hints
 _FIELD = re.compile(r"^\s+(\w+)\s*:\s*[^=#]+?(?:=\s*[^#]*?)?\s*(?:#\s*(.*))?$")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def field_comments(cls) -> dict[str, str]:
     """field -> the comment on its line in the class source ("" when none)."""
     try:
@@ -83,16 +83,29 @@ def describe(cfg: RunConfig) -> list[dict]:
     """One row per ``--set`` key: key, value (resolved), default (the dataclass's), allowed,
     description (the field's comment, its unit first)."""
     rows = []
-    sections = {"params": cfg.params, "controller": cfg.controller, "baseline": cfg.baseline,
-                "reference": cfg.reference, "sim": cfg.sim, "log": cfg.log, "perturb": cfg.perturb}
+    sections = {
+        "params": cfg.params,
+        "controller": cfg.controller,
+        "baseline": cfg.baseline,
+        "reference": cfg.reference,
+        "sim": cfg.sim,
+        "log": cfg.log,
+        "perturb": cfg.perturb,
+    }
     top = _hints(RunConfig)
     comments = field_comments(RunConfig)
     for f in dataclasses.fields(RunConfig):
         if f.name in sections or f.name in ("plant", "preset", "law_params"):
             continue
-        rows.append({"key": f.name if f.name != "model_error_pct" else "model_error_pct.<field>",
-                     "value": _fmt(getattr(cfg, f.name)), "default": _fmt(_default(f)),
-                     "allowed": allowed(top[f.name]), "description": comments.get(f.name, "")})
+        rows.append(
+            {
+                "key": f.name if f.name != "model_error_pct" else "model_error_pct.<field>",
+                "value": _fmt(getattr(cfg, f.name)),
+                "default": _fmt(_default(f)),
+                "allowed": allowed(top[f.name]),
+                "description": comments.get(f.name, ""),
+            }
+        )
     from umsnn_mj.control.registry import resolve_law
 
     spec = resolve_law(cfg.law)
@@ -100,17 +113,29 @@ def describe(cfg: RunConfig) -> list[dict]:
         obj = spec.params(cfg)
         hints, comments = _hints(spec.cls.Params), field_comments(spec.cls.Params)
         for f in dataclasses.fields(spec.cls.Params):
-            rows.append({"key": f"law.{f.name}", "value": _fmt(getattr(obj, f.name)),
-                         "default": _fmt(_default(f)), "allowed": allowed(hints[f.name]),
-                         "description": comments.get(f.name, "")})
+            rows.append(
+                {
+                    "key": f"law.{f.name}",
+                    "value": _fmt(getattr(obj, f.name)),
+                    "default": _fmt(_default(f)),
+                    "allowed": allowed(hints[f.name]),
+                    "description": comments.get(f.name, ""),
+                }
+            )
     for name, obj in sections.items():
         cls = type(obj)
         hints = _hints(cls)
         comments = field_comments(cls)
         for f in dataclasses.fields(cls):
-            rows.append({"key": f"{name}.{f.name}", "value": _fmt(getattr(obj, f.name)),
-                         "default": _fmt(_default(f)), "allowed": allowed(hints[f.name]),
-                         "description": comments.get(f.name, "")})
+            rows.append(
+                {
+                    "key": f"{name}.{f.name}",
+                    "value": _fmt(getattr(obj, f.name)),
+                    "default": _fmt(_default(f)),
+                    "allowed": allowed(hints[f.name]),
+                    "description": comments.get(f.name, ""),
+                }
+            )
     return rows
 
 
@@ -127,14 +152,23 @@ def config_cli(*, plant: str, preset: str, overrides, as_json: bool = False) -> 
     from umsnn_mj.control.registry import resolve_law
 
     spec = resolve_law(cfg.law)
-    where = ("law.<name> = the law's own parameters" if spec.section == "law_params"
-             else f"law.<name> = {spec.section}.<name>")
-    print(f"{plant} / {preset}, law {spec.name}: every key --set takes (value: as resolved; * differs "
-          f"from the field's default; {where})\n")
-    print(f"  {'key':<{w['key']}}  {'value':<{w['value']}}  {'default':<{w['default']}}  "
-          f"{'allowed':<{wa}}  description (unit first)")
+    where = (
+        "law.<name> = the law's own parameters"
+        if spec.section == "law_params"
+        else f"law.<name> = {spec.section}.<name>"
+    )
+    print(
+        f"{plant} / {preset}, law {spec.name}: every key --set takes (value: as resolved; * differs "
+        f"from the field's default; {where})\n"
+    )
+    print(
+        f"  {'key':<{w['key']}}  {'value':<{w['value']}}  {'default':<{w['default']}}  "
+        f"{'allowed':<{wa}}  description (unit first)"
+    )
     for r in rows:
         mark = "*" if r["value"] != r["default"] else " "
-        print(f"{mark} {r['key']:<{w['key']}}  {r['value']:<{w['value']}}  "
-              f"{r['default']:<{w['default']}}  {r['allowed']:<{wa}}  {r['description']}")
+        print(
+            f"{mark} {r['key']:<{w['key']}}  {r['value']:<{w['value']}}  "
+            f"{r['default']:<{w['default']}}  {r['allowed']:<{wa}}  {r['description']}"
+        )
     return 0

@@ -32,6 +32,11 @@ def _settling_time(t, err, band):
     return float(t[last + 1]) if last + 1 < len(t) else None
 
 
+def _cm(x):
+    """Metres to centimetres, None kept."""
+    return None if x is None else 100 * x
+
+
 def _cyclic(plant) -> bool:
     """The plant's task repeats a motion cycle (the cart: travel per cycle, displacement)."""
     from umsnn_mj.plants import get_plant
@@ -68,15 +73,26 @@ def cycle_travel(t, x, cycle: float) -> np.ndarray:
 
 def _cycle_metrics(c: np.ndarray) -> dict:
     mean = float(c.mean()) if len(c) else None
-    return {"cart_cycles": int(len(c)), "cart_travel_cycle_mean": mean,
-            "cart_travel_cycle_min": float(c.min()) if len(c) else None,
-            "cart_travel_cycle_max": float(c.max()) if len(c) else None,
-            "cart_travel_cycle_spread": float(np.abs(c / mean - 1).max()) if len(c) and mean else None}
+    return {
+        "cart_cycles": int(len(c)),
+        "cart_travel_cycle_mean": mean,
+        "cart_travel_cycle_min": float(c.min()) if len(c) else None,
+        "cart_travel_cycle_max": float(c.max()) if len(c) else None,
+        "cart_travel_cycle_spread": float(np.abs(c / mean - 1).max()) if len(c) and mean else None,
+    }
 
 
-def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float,
-                    diverged: bool = False, t_diverged: float | None = None,
-                    tau_alarm: float | None = None, cycle: float | None = None) -> dict:
+def compute_metrics(
+    topics: dict,
+    *,
+    plant: str,
+    settle_time: float,
+    band: float,
+    diverged: bool = False,
+    t_diverged: float | None = None,
+    tau_alarm: float | None = None,
+    cycle: float | None = None,
+) -> dict:
     """RMS/IAE/max error per joint after ``settle_time``, settling time into ``band``,
     torque min/max and total variation, the first time |tau| exceeds ``tau_alarm``, the NN's
     relative error, cart displacement and mean speed, divergence; for the cart with a
@@ -87,8 +103,12 @@ def compute_metrics(topics: dict, *, plant: str, settle_time: float, band: float
     tau = topics["/control"]["tau"]
     q = topics["/state"]["q"]
     names = joint_names(plant)
-    out: dict = {"n_steps": int(len(t)), "t_end": float(t[-1]) if len(t) else 0.0,
-                 "diverged": bool(diverged), "t_diverged": t_diverged}
+    out: dict = {
+        "n_steps": int(len(t)),
+        "t_end": float(t[-1]) if len(t) else 0.0,
+        "diverged": bool(diverged),
+        "t_diverged": t_diverged,
+    }
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     m = t >= settle_time
     for j, nm in enumerate(names):
@@ -137,8 +157,16 @@ class OnlineMetrics:
     the whole arrays (equal to ~1e-15 relative: only the order of the sums differs).
     """
 
-    def __init__(self, *, plant: str, dt: float, settle_time: float, band: float,
-                 tau_alarm: float | None = None, cycle: float | None = None):
+    def __init__(
+        self,
+        *,
+        plant: str,
+        dt: float,
+        settle_time: float,
+        band: float,
+        tau_alarm: float | None = None,
+        cycle: float | None = None,
+    ):
         self.plant, self.dt, self.settle_time, self.band = plant, float(dt), settle_time, band
         self.tau_alarm, self.cycle = tau_alarm, cycle
         # the cart's x at every cycle boundary k T (one value per cycle: O(cycles), tiny)
@@ -200,14 +228,13 @@ class OnlineMetrics:
             self.chi2 += float(np.sum(chi[ok] ** 2))
             self.err2 += float(np.sum((chi[ok] - chi_hat[ok]) ** 2))
         if self.per > 0:
-            self.x_bounds.extend(q[(-k0) % self.per::self.per, 1].tolist())
+            self.x_bounds.extend(q[(-k0) % self.per :: self.per, 1].tolist())
         self.n += n
 
     def result(self, *, diverged: bool = False, t_diverged: float | None = None) -> dict:
         n = self.n
         dt = self.dt if n > 1 else 0.0  # compute_metrics' t[1] - t[0]
-        out: dict = {"n_steps": n, "t_end": self.t_last, "diverged": bool(diverged),
-                     "t_diverged": t_diverged}
+        out: dict = {"n_steps": n, "t_end": self.t_last, "diverged": bool(diverged), "t_diverged": t_diverged}
         for j, nm in enumerate(joint_names(self.plant)):
             if self.n_after:
                 out[f"rms_{nm}"] = float(np.sqrt(self.sq[j] / self.n_after))
@@ -259,26 +286,55 @@ def claims_table(metrics: dict, plant: str) -> list[tuple[str, str, str]]:
     if metrics.get("diverged"):
         rows.append(("divergence", "none", f"diverged at t = {fmt(metrics.get('t_diverged'), ' s')}"))
     if not _cyclic(plant):
-        rows.append(("settling of q1 into band", "about 4 s",
-                     f"{fmt(metrics.get('settling_time_q1'), ' s')} (band {metrics['band']:g} rad)"))
-        rows.append(("settling of q2 into band", "about 4 s",
-                     f"{fmt(metrics.get('settling_time_q2'), ' s')} (band {metrics['band']:g} rad)"))
-        rows.append((f"max |error| after {metrics['settle_time']:g} s", "small",
-                     f"q1 {fmt(metrics.get('max_q1'), ' rad')}, q2 {fmt(metrics.get('max_q2'), ' rad')}"))
-        rows.append(("torque range", "about [-20, 50] N m",
-                     f"[{fmt(metrics.get('tau_min'))}, {fmt(metrics.get('tau_max'))}] N m"))
+        rows.append(
+            (
+                "settling of q1 into band",
+                "about 4 s",
+                f"{fmt(metrics.get('settling_time_q1'), ' s')} (band {metrics['band']:g} rad)",
+            )
+        )
+        rows.append(
+            (
+                "settling of q2 into band",
+                "about 4 s",
+                f"{fmt(metrics.get('settling_time_q2'), ' s')} (band {metrics['band']:g} rad)",
+            )
+        )
+        rows.append(
+            (
+                f"max |error| after {metrics['settle_time']:g} s",
+                "small",
+                f"q1 {fmt(metrics.get('max_q1'), ' rad')}, q2 {fmt(metrics.get('max_q2'), ' rad')}",
+            )
+        )
+        rows.append(
+            (
+                "torque range",
+                "about [-20, 50] N m",
+                f"[{fmt(metrics.get('tau_min'))}, {fmt(metrics.get('tau_max'))}] N m",
+            )
+        )
     else:
-        rows.append(("cart displacement", "about 7 cm in 6.6 s",
-                     f"{fmt(None if metrics.get('cart_displacement') is None else 100 * metrics['cart_displacement'], ' cm')}"
-                     f" in {metrics['t_end']:.3g} s"))
+        rows.append(
+            (
+                "cart displacement",
+                "about 7 cm in 6.6 s",
+                f"{fmt(_cm(metrics.get('cart_displacement')), ' cm')} in {metrics['t_end']:.3g} s",
+            )
+        )
         if metrics.get("cart_cycles"):
-            rows.append(("cart travel per motion cycle", "about 7 cm (one cycle: 6.6 s)",
-                         f"{fmt(100 * metrics['cart_travel_cycle_mean'], ' cm')} mean over "
-                         f"{metrics['cart_cycles']} cycle(s), spread "
-                         f"{fmt(100 * metrics['cart_travel_cycle_spread'], ' %')}"))
-        rows.append((f"max |theta error| after {metrics['settle_time']:g} s", "tracks",
-                     fmt(metrics.get("max_theta"), " rad")))
-        rows.append(("torque range", "bounded",
-                     f"[{fmt(metrics.get('tau_min'))}, {fmt(metrics.get('tau_max'))}] N m"))
+            rows.append(
+                (
+                    "cart travel per motion cycle",
+                    "about 7 cm (one cycle: 6.6 s)",
+                    f"{fmt(100 * metrics['cart_travel_cycle_mean'], ' cm')} mean over "
+                    f"{metrics['cart_cycles']} cycle(s), spread "
+                    f"{fmt(100 * metrics['cart_travel_cycle_spread'], ' %')}",
+                )
+            )
+        rows.append(
+            (f"max |theta error| after {metrics['settle_time']:g} s", "tracks", fmt(metrics.get("max_theta"), " rad"))
+        )
+        rows.append(("torque range", "bounded", f"[{fmt(metrics.get('tau_min'))}, {fmt(metrics.get('tau_max'))}] N m"))
     rows.append(("torque total variation", "-", fmt(metrics.get("tau_total_variation"), " N m")))
     return rows

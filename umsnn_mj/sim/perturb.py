@@ -72,8 +72,9 @@ class Perturbations:
         self.p, self.dt = p, float(dt)
         self.clamp = (float(clamp[0]), float(clamp[1]))
         seed = int(cfg.seed)
-        self._rng = {name: np.random.default_rng(np.random.SeedSequence([seed, 0x7075, i]))
-                     for name, i in _STREAMS.items()}
+        self._rng = {
+            name: np.random.default_rng(np.random.SeedSequence([seed, 0x7075, i])) for name, i in _STREAMS.items()
+        }
         self.noise_q = p.q_noise != (0.0, 0.0)
         self.noise_qd = p.qd_noise != (0.0, 0.0)
         self.noise_tau = p.tau_noise > 0.0
@@ -90,9 +91,21 @@ class Perturbations:
         """[meas_delay, tau_delay, a_lag, tau_limit, ctrl lo, ctrl hi, noise_q, noise_qd,
         noise_tau, pushes] for the compiled loop."""
         p = self.p
-        return np.array([p.meas_delay, p.tau_delay, self.a_lag, p.tau_limit, self.clamp[0],
-                         self.clamp[1], self.noise_q, self.noise_qd, self.noise_tau, self.pushes],
-                        dtype=float)
+        return np.array(
+            [
+                p.meas_delay,
+                p.tau_delay,
+                self.a_lag,
+                p.tau_limit,
+                self.clamp[0],
+                self.clamp[1],
+                self.noise_q,
+                self.noise_qd,
+                self.noise_tau,
+                self.pushes,
+            ],
+            dtype=float,
+        )
 
     def rows(self, k0: int, n: int, out: np.ndarray) -> np.ndarray:
         """The chunk's noise and pushes, rows k0 .. k0+n-1, into ``out[:n]`` (zeros where off)."""
@@ -100,9 +113,9 @@ class Perturbations:
         r[:] = 0.0
         p = self.p
         if self.noise_q:
-            r[:, P_NQ:P_NQ + 2] = self._rng["q"].standard_normal((n, 2)) * np.asarray(p.q_noise)
+            r[:, P_NQ : P_NQ + 2] = self._rng["q"].standard_normal((n, 2)) * np.asarray(p.q_noise)
         if self.noise_qd:
-            r[:, P_NQD:P_NQD + 2] = self._rng["qd"].standard_normal((n, 2)) * np.asarray(p.qd_noise)
+            r[:, P_NQD : P_NQD + 2] = self._rng["qd"].standard_normal((n, 2)) * np.asarray(p.qd_noise)
         if self.noise_tau:
             r[:, P_NTAU] = self._rng["tau"].standard_normal(n) * p.tau_noise
         if self.pushes:
@@ -134,9 +147,9 @@ class Perturbations:
         """What the law sees at step k, from the true q, qdot and the step's noise row."""
         y = np.concatenate((q, qd))
         if self.noise_q:
-            y[0:2] = y[0:2] + row[P_NQ:P_NQ + 2]
+            y[0:2] = y[0:2] + row[P_NQ : P_NQ + 2]
         if self.noise_qd:
-            y[2:4] = y[2:4] + row[P_NQD:P_NQD + 2]
+            y[2:4] = y[2:4] + row[P_NQD : P_NQD + 2]
         d = self.p.meas_delay
         if d > 0:
             size = d + 1

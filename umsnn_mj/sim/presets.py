@@ -20,10 +20,32 @@ from umsnn_mj.sim.config import RunConfig, SimConfig
 from umsnn_mj.sim.reference import CartReferenceConfig, ManipulatorReferenceConfig
 
 # Paper, Sec. 4.1 and 4.2.
-ARM_GAINS = dict(Lambda=(12.0, 30.0), K1=2.0, K2=5.0, K3=20.0, Gamma_p=8.0, Gamma=4.0,
-                 beta_m=20.0, rho=0.5, Upsilon=0.005, beta=0.1, eta_r=0.2785)
-CART_GAINS = dict(Lambda=(15.0, 20.0), K1=10.0, K2=20.0, K3=50.0, Gamma_p=10.0, Gamma=6.0,
-                  beta_m=20.0, rho=0.5, Upsilon=0.005, beta=0.1, eta_r=0.2785)
+ARM_GAINS = dict(
+    Lambda=(12.0, 30.0),
+    K1=2.0,
+    K2=5.0,
+    K3=20.0,
+    Gamma_p=8.0,
+    Gamma=4.0,
+    beta_m=20.0,
+    rho=0.5,
+    Upsilon=0.005,
+    beta=0.1,
+    eta_r=0.2785,
+)
+CART_GAINS = dict(
+    Lambda=(15.0, 20.0),
+    K1=10.0,
+    K2=20.0,
+    K3=50.0,
+    Gamma_p=10.0,
+    Gamma=6.0,
+    beta_m=20.0,
+    rho=0.5,
+    Upsilon=0.005,
+    beta=0.1,
+    eta_r=0.2785,
+)
 
 
 def manipulator_paper_literal() -> RunConfig:
@@ -34,10 +56,12 @@ def manipulator_paper_literal() -> RunConfig:
     odd root, n = 2, RBF layout, W_N = 10). The paper's motor has no torque limit
     (``sim.motor_limit=false``; the MJCF's is +-100 N m). Expected to diverge within tens of ms."""
     return RunConfig(
-        plant="manipulator", preset="paper-literal",
+        plant="manipulator",
+        preset="paper-literal",
         params=ManipulatorParams(gravity="printed"),
-        controller=ControllerConfig(**ARM_GAINS, theorem=2, sign="sgn", g_model=9.81,
-                                    regressor_sign=-1, projection="printed"),
+        controller=ControllerConfig(
+            **ARM_GAINS, theorem=2, sign="sgn", g_model=9.81, regressor_sign=-1, projection="printed"
+        ),
         reference=ManipulatorReferenceConfig(ramp=0.0),
         sim=SimConfig(duration=60.0, timestep=1e-3, motor_limit=False),
         q0=(0.09, -0.09),
@@ -66,10 +90,19 @@ def manipulator_default() -> RunConfig:
       1.4e-20 rad in q and 1.3e-14 N m in tau (measured; tests/test_runner.py).
     q2d follows eq (51) with friction and the disturbance, as printed."""
     return RunConfig(
-        plant="manipulator", preset="default",
+        plant="manipulator",
+        preset="default",
         params=ManipulatorParams(gravity="horizontal"),
-        controller=ControllerConfig(**ARM_GAINS, theorem=2, sign="tanh", sign_eps=0.05,
-                                    g_model=0.0, projection="proof", tau_n_max=40.0, wrap_qn=True),
+        controller=ControllerConfig(
+            **ARM_GAINS,
+            theorem=2,
+            sign="tanh",
+            sign_eps=0.05,
+            g_model=0.0,
+            projection="proof",
+            tau_n_max=40.0,
+            wrap_qn=True,
+        ),
         reference=ManipulatorReferenceConfig(ramp=3.0),
         sim=SimConfig(duration=60.0, timestep=1e-3),
         q0=(0.09, -0.09),
@@ -79,8 +112,7 @@ def manipulator_default() -> RunConfig:
 def manipulator_theorem1() -> RunConfig:
     """The default with Theorem 1 (eqs 25a-25f, 28): no parameter leakage, zeta/kappa on."""
     c = manipulator_default()
-    return dataclasses.replace(c, preset="theorem1",
-                               controller=dataclasses.replace(c.controller, theorem=1))
+    return dataclasses.replace(c, preset="theorem1", controller=dataclasses.replace(c.controller, theorem=1))
 
 
 def cart_paper_literal() -> RunConfig:
@@ -90,13 +122,14 @@ def cart_paper_literal() -> RunConfig:
     limit (``sim.motor_limit=false``; the MJCF's is +-2 N m). Expected to diverge: the loop is
     too stiff for 1 ms."""
     return RunConfig(
-        plant="vibro-cart", preset="paper-literal",
+        plant="vibro-cart",
+        preset="paper-literal",
         params=VibroCartParams(),
-        controller=ControllerConfig(**CART_GAINS, theorem=2, sign="sgn", g_model=9.81,
-                                    projection="printed"),
+        controller=ControllerConfig(**CART_GAINS, theorem=2, sign="sgn", g_model=9.81, projection="printed"),
         reference=CartReferenceConfig(),
         sim=SimConfig(duration=6.6, timestep=1e-3, settle_time=1.0, band=0.02, motor_limit=False),
-        q0=(np.pi / 3, 0.0), qd0=(0.0, 0.0),
+        q0=(np.pi / 3, 0.0),
+        qd0=(0.0, 0.0),
     )
 
 
@@ -122,13 +155,16 @@ def cart_default() -> RunConfig:
     * x_d from the cart row with Coulomb friction, stiction and the normal force N(t) that
       theta_d gives (``reference.normal=dynamic``), the contact model's reading of mu = 0.01."""
     return RunConfig(
-        plant="vibro-cart", preset="default",
+        plant="vibro-cart",
+        preset="default",
         params=VibroCartParams(a2=0.0),
-        controller=ControllerConfig(**CART_GAINS, theorem=2, sign="tanh", sign_eps=0.05,
-                                    g_model=9.81, projection="proof"),
+        controller=ControllerConfig(
+            **CART_GAINS, theorem=2, sign="tanh", sign_eps=0.05, g_model=9.81, projection="proof"
+        ),
         reference=CartReferenceConfig(),
         sim=SimConfig(duration=6.6, timestep=2e-5, integrator="euler", settle_time=1.0, band=0.02),
-        q0=(np.pi / 3, 0.0), qd0=(0.0, 0.0),
+        q0=(np.pi / 3, 0.0),
+        qd0=(0.0, 0.0),
     )
 
 
@@ -169,10 +205,17 @@ def cart_computed_torque() -> RunConfig:
 
 
 PRESETS = {
-    "manipulator": {"default": manipulator_default, "paper-literal": manipulator_paper_literal,
-                    "theorem1": manipulator_theorem1},
-    "vibro-cart": {"default": cart_default, "paper-literal": cart_paper_literal, "pd": cart_pd,
-                   "computed-torque": cart_computed_torque},
+    "manipulator": {
+        "default": manipulator_default,
+        "paper-literal": manipulator_paper_literal,
+        "theorem1": manipulator_theorem1,
+    },
+    "vibro-cart": {
+        "default": cart_default,
+        "paper-literal": cart_paper_literal,
+        "pd": cart_pd,
+        "computed-torque": cart_computed_torque,
+    },
 }
 
 
@@ -183,6 +226,4 @@ def get_preset(plant: str, name: str = "default") -> RunConfig:
     try:
         return PRESETS[plant][name]()
     except KeyError:
-        raise ConfigError(
-            f"unknown preset {name!r} for {plant}: allowed {', '.join(PRESETS[plant])}"
-        ) from None
+        raise ConfigError(f"unknown preset {name!r} for {plant}: allowed {', '.join(PRESETS[plant])}") from None

@@ -69,6 +69,7 @@ def smoothstep(tau):
 
 Q2D_FRICTIONS = ("none", "sgn", "tanh")  # index = ManipulatorReferenceConfig.friction_code
 
+
 @dataclass(frozen=True)
 class ManipulatorReferenceConfig:
     amplitude: float = 0.5 * np.pi  # rad: q1d = amplitude (1 + sin(omega t)), as printed (0.5 pi)
@@ -76,7 +77,7 @@ class ManipulatorReferenceConfig:
     ramp: float = 3.0  # s, blend from q1(0) into the printed q1d; 0 = as printed
     # q2d's Coulomb term in eq 51: "sgn" c2 sgn(v) as printed, "tanh" c2 tanh(v / q2d_friction_eps),
     # "none" (the viscous fv2 v goes with it); true/false are read as sgn/none
-    q2d_friction: typing.Union[typing.Literal["sgn", "tanh", "none"], bool] = "sgn"
+    q2d_friction: typing.Literal["sgn", "tanh", "none"] | bool = "sgn"
     q2d_friction_eps: float = 1e-3  # rad/s, the width of "tanh" (unused otherwise)
     q2d_disturbance: bool = True  # eq 51 as printed includes tau_dn
     q2d0_offset: float = 0.0  # rad, q2d(0) = q2(0) - q2d0_offset: with q0 = (q1(0), q2d(0) + eps)
@@ -93,8 +94,9 @@ class ManipulatorReferenceConfig:
         if isinstance(f, (bool, np.bool_)):
             object.__setattr__(self, "q2d_friction", "sgn" if f else "none")
         elif f not in Q2D_FRICTIONS:
-            raise ConfigError(f"reference.q2d_friction = {f!r}: allowed {', '.join(Q2D_FRICTIONS)} "
-                              "(or true/false for sgn/none)")
+            raise ConfigError(
+                f"reference.q2d_friction = {f!r}: allowed {', '.join(Q2D_FRICTIONS)} (or true/false for sgn/none)"
+            )
         e = self.q2d_friction_eps
         if not (np.isfinite(e) and e > 0):
             raise ConfigError(f"reference.q2d_friction_eps = {e!r}: must be a finite number > 0")
@@ -120,8 +122,9 @@ def _q1d(t, q1_0, c: ManipulatorReferenceConfig):
     return q1_0 + s * e, ds * e + s * dp, dds * e + 2 * ds * dp + s * ddp
 
 
-def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
-                          nominal: arm.ManipulatorParams) -> Reference:
+def manipulator_reference(
+    t: np.ndarray, q0, c: ManipulatorReferenceConfig, nominal: arm.ManipulatorParams
+) -> Reference:
     """q1d as printed (optionally ramped in), q2d from eq (51) by RK4 on the grid ``t``,
     from q2d(0) = q2(0) - ``c.q2d0_offset``, q2d_dot(0) = 0."""
     n = len(t)
@@ -134,8 +137,11 @@ def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
     h = np.diff(t)
     m1, dm1, ddm1 = _q1d(t[:-1] + 0.5 * h, q0[0], c)  # q1d at the RK4 mid-stages
     acc = arm.passive_reference_accel
-    kw = dict(with_friction=c.q2d_friction != "none", with_disturbance=c.q2d_disturbance,
-              friction_eps=c.q2d_friction_eps if c.q2d_friction == "tanh" else 0.0)
+    kw = dict(
+        with_friction=c.q2d_friction != "none",
+        with_disturbance=c.q2d_disturbance,
+        friction_eps=c.q2d_friction_eps if c.q2d_friction == "tanh" else 0.0,
+    )
     q1l, dq1l, ddq1l, tl = q1.tolist(), dq1.tolist(), ddq1.tolist(), t.tolist()
     m1l, dm1l, ddm1l, hl = m1.tolist(), dm1.tolist(), ddm1.tolist(), h.tolist()
     x, v = q2d0, 0.0
@@ -143,19 +149,26 @@ def manipulator_reference(t: np.ndarray, q0, c: ManipulatorReferenceConfig,
         hh, tt = hl[i], tl[i]
         tm = tt + 0.5 * hh
         k1x, k1v = v, acc(q1l[i], dq1l[i], ddq1l[i], x, v, tt, nominal, **kw)
-        k2x, k2v = v + 0.5 * hh * k1v, acc(m1l[i], dm1l[i], ddm1l[i], x + 0.5 * hh * k1x,
-                                           v + 0.5 * hh * k1v, tm, nominal, **kw)
-        k3x, k3v = v + 0.5 * hh * k2v, acc(m1l[i], dm1l[i], ddm1l[i], x + 0.5 * hh * k2x,
-                                           v + 0.5 * hh * k2v, tm, nominal, **kw)
-        k4x, k4v = v + hh * k3v, acc(q1l[i + 1], dq1l[i + 1], ddq1l[i + 1], x + hh * k3x,
-                                     v + hh * k3v, tt + hh, nominal, **kw)
+        k2x, k2v = (
+            v + 0.5 * hh * k1v,
+            acc(m1l[i], dm1l[i], ddm1l[i], x + 0.5 * hh * k1x, v + 0.5 * hh * k1v, tm, nominal, **kw),
+        )
+        k3x, k3v = (
+            v + 0.5 * hh * k2v,
+            acc(m1l[i], dm1l[i], ddm1l[i], x + 0.5 * hh * k2x, v + 0.5 * hh * k2v, tm, nominal, **kw),
+        )
+        k4x, k4v = (
+            v + hh * k3v,
+            acc(q1l[i + 1], dq1l[i + 1], ddq1l[i + 1], x + hh * k3x, v + hh * k3v, tt + hh, nominal, **kw),
+        )
         ddq2[i] = k1v
         x = x + hh / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
         v = v + hh / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
         q2[i + 1], dq2[i + 1] = x, v
     ddq2[-1] = acc(q1l[-1], dq1l[-1], ddq1l[-1], x, v, tl[-1], nominal, **kw)
-    return Reference(t=t, q_d=np.column_stack((q1, q2)), qdot_d=np.column_stack((dq1, dq2)),
-                     qddot_d=np.column_stack((ddq1, ddq2)))
+    return Reference(
+        t=t, q_d=np.column_stack((q1, q2)), qdot_d=np.column_stack((dq1, dq2)), qddot_d=np.column_stack((ddq1, ddq2))
+    )
 
 
 # --- vibro-driven cart --------------------------------------------------------------------
@@ -197,8 +210,9 @@ class CartReferenceConfig:
             if not (np.isfinite(v) and 0 < v < 1):
                 raise ConfigError(f"reference.{name} = {v!r}: must be in (0, 1)")
         if self.slow_fraction + self.fast_fraction > 1 + 1e-12:
-            raise ConfigError(f"reference.slow_fraction + fast_fraction = "
-                              f"{self.slow_fraction + self.fast_fraction:g}: must be <= 1")
+            raise ConfigError(
+                f"reference.slow_fraction + fast_fraction = {self.slow_fraction + self.fast_fraction:g}: must be <= 1"
+            )
         for name in ("theta_hi", "theta_lo"):
             if not np.isfinite(getattr(self, name)):
                 raise ConfigError(f"reference.{name} = {getattr(self, name)!r}: must be finite")
@@ -303,7 +317,7 @@ class CartXd:
         extra = -cart.disturbance(t, self.p)[1] if self.c.x_d_disturbance else 0.0
         return self._ss.forcing(th, dth, ddth, self.p, normal=self.c.normal, extra=extra)
 
-    def next(self, t) -> "Reference":
+    def next(self, t) -> Reference:
         """Reference at the times t (increasing; after the previous chunk's last time)."""
         t = np.ascontiguousarray(t, dtype=float)
         th, dth, ddth = theta_reference(t, self.theta0, self.c)
@@ -324,8 +338,9 @@ class CartXd:
             x[:], v[:], a[:] = x1[1:], v1[1:], a1[1:]
         self.t, self.x, self.v, self._PF = float(t[-1]), float(xs), float(vs), (P[-1], F[-1])
         self.slips += int(b)
-        return Reference(t=t, q_d=np.column_stack((th, x)), qdot_d=np.column_stack((dth, v)),
-                         qddot_d=np.column_stack((ddth, a)))
+        return Reference(
+            t=t, q_d=np.column_stack((th, x)), qdot_d=np.column_stack((dth, v)), qddot_d=np.column_stack((ddth, a))
+        )
 
 
 def cart_reference(t: np.ndarray, q0, c: CartReferenceConfig, nominal: cart.VibroCartParams) -> Reference:
@@ -341,8 +356,7 @@ REF_WIDTH = 6
 
 
 @numba.njit(cache=True, nogil=True)
-def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist, xv,
-             out):
+def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist, xv, out):
     """The RK4 of :func:`manipulator_reference` over len(h) steps from the state xv = [x, v]
     (updated in place): out[i] = [q2d, q2d_dot, q2d_ddot] at sample i. The operations are
     those of :func:`umsnn_mj.plants.manipulator.passive_reference_accel`, in its order."""
@@ -353,14 +367,62 @@ def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd,
         k1x = v
         k1v = _arm_acc(q1[i], dq1[i], ddq1[i], x, v, tt, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist)
         k2x = v + 0.5 * hh * k1v
-        k2v = _arm_acc(m1[i], dm1[i], ddm1[i], x + 0.5 * hh * k1x, v + 0.5 * hh * k1v, tm, a2, a3,
-                       grav, fv2, c2, a2d, wd, fric, feps, dist)
+        k2v = _arm_acc(
+            m1[i],
+            dm1[i],
+            ddm1[i],
+            x + 0.5 * hh * k1x,
+            v + 0.5 * hh * k1v,
+            tm,
+            a2,
+            a3,
+            grav,
+            fv2,
+            c2,
+            a2d,
+            wd,
+            fric,
+            feps,
+            dist,
+        )
         k3x = v + 0.5 * hh * k2v
-        k3v = _arm_acc(m1[i], dm1[i], ddm1[i], x + 0.5 * hh * k2x, v + 0.5 * hh * k2v, tm, a2, a3,
-                       grav, fv2, c2, a2d, wd, fric, feps, dist)
+        k3v = _arm_acc(
+            m1[i],
+            dm1[i],
+            ddm1[i],
+            x + 0.5 * hh * k2x,
+            v + 0.5 * hh * k2v,
+            tm,
+            a2,
+            a3,
+            grav,
+            fv2,
+            c2,
+            a2d,
+            wd,
+            fric,
+            feps,
+            dist,
+        )
         k4x = v + hh * k3v
-        k4v = _arm_acc(q1[i + 1], dq1[i + 1], ddq1[i + 1], x + hh * k3x, v + hh * k3v, tt + hh, a2,
-                       a3, grav, fv2, c2, a2d, wd, fric, feps, dist)
+        k4v = _arm_acc(
+            q1[i + 1],
+            dq1[i + 1],
+            ddq1[i + 1],
+            x + hh * k3x,
+            v + hh * k3v,
+            tt + hh,
+            a2,
+            a3,
+            grav,
+            fv2,
+            c2,
+            a2d,
+            wd,
+            fric,
+            feps,
+            dist,
+        )
         out[i, 0], out[i, 1], out[i, 2] = x, v, k1v
         x = x + hh / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
         v = v + hh / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
@@ -370,8 +432,7 @@ def _q2d_rk4(q1, dq1, ddq1, m1, dm1, ddm1, t, h, a2, a3, grav, fv2, c2, a2d, wd,
 @numba.njit(cache=True, nogil=True)
 def _arm_acc(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, a2, a3, grav, fv2, c2, a2d, wd, fric, feps, dist):
     """fric: 0 none, 1 c2 sgn(v), 2 c2 tanh(v / feps) (with fv2 v in both)."""
-    rest = ((a2 * math.cos(q2d) + a3) * q1d_ddot + a2 * math.sin(q2d) * q1d_dot * q1d_dot
-            + grav * math.cos(q1d + q2d))
+    rest = (a2 * math.cos(q2d) + a3) * q1d_ddot + a2 * math.sin(q2d) * q1d_dot * q1d_dot + grav * math.cos(q1d + q2d)
     if fric == 1:
         rest += fv2 * q2d_dot + c2 * (1.0 if q2d_dot > 0 else 0.0) - c2 * (1.0 if q2d_dot < 0 else 0.0)
     elif fric == 2:
@@ -430,9 +491,18 @@ class ManipulatorReferenceStream(ReferenceStream):
         self.q0, self.c, self.p = q0, c, nominal
         p = nominal
         # constants of passive_reference_accel, computed as it computes them
-        self._k = (p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2, p.c2,
-                   p.a2, p.dist_freq, c.friction_code,
-                   float(c.q2d_friction_eps), bool(c.q2d_disturbance))
+        self._k = (
+            p.m2 * p.lc2 * p.l1,
+            p.I2 + p.m2 * p.lc2**2,
+            p.m2 * p.lc2 * p.g_eff,
+            p.fv2,
+            p.c2,
+            p.a2,
+            p.dist_freq,
+            c.friction_code,
+            float(c.q2d_friction_eps),
+            bool(c.q2d_disturbance),
+        )
         self._xv = np.array([float(q0[1]) - c.q2d0_offset, 0.0])
 
     def _rows(self, k0, n):
@@ -466,6 +536,7 @@ def reference_stream(cfg, **kw) -> ReferenceStream:
     """The reference stream of a RunConfig (nominal model, q0, control period), by the type of
     its reference config."""
     dt = cfg.sim.control_period
-    stream = {ManipulatorReferenceConfig: ManipulatorReferenceStream,
-              CartReferenceConfig: CartReferenceStream}[type(cfg.reference)]
+    stream = {ManipulatorReferenceConfig: ManipulatorReferenceStream, CartReferenceConfig: CartReferenceStream}[
+        type(cfg.reference)
+    ]
     return stream(dt, cfg.q0, cfg.reference, cfg.params, **kw)

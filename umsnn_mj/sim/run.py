@@ -74,6 +74,7 @@ def rollout_metrics(r: Rollout) -> dict:
 
 # --- the log -----------------------------------------------------------------------------------
 
+
 def log_sink(writer, stride: int, *, scene=None, live=None):
     """A runner sink that hands every ``stride``-th step (k % stride == 0, exact samples) to a
     LogWriter or BackgroundWriter, as copies (the runner reuses its buffer); the 3D
@@ -95,8 +96,9 @@ def log_sink(writer, stride: int, *, scene=None, live=None):
                 job(writer)
         if live is not None:
             views = topic_views(rows, chunk.cols)
-            live.on_chunk(views["/state"]["t"],
-                          {tp: {k: v for k, v in d.items() if k != "t"} for tp, d in views.items()})
+            live.on_chunk(
+                views["/state"]["t"], {tp: {k: v for k, v in d.items() if k != "t"} for tp, d in views.items()}
+            )
 
     return sink
 
@@ -113,8 +115,12 @@ def sampling(cfg: RunConfig, requested=None) -> dict:
     ``requested``: the rate asked for, when :func:`used_log_rate` replaced it."""
     dt = cfg.sim.control_period
     stride = cfg.log.stride(dt)
-    return {"stride": stride, "rate_hz": 1.0 / (stride * dt), "control_period": dt,
-            "requested_rate_hz": cfg.log.rate_hz if requested is None else requested}
+    return {
+        "stride": stride,
+        "rate_hz": 1.0 / (stride * dt),
+        "control_period": dt,
+        "requested_rate_hz": cfg.log.rate_hz if requested is None else requested,
+    }
 
 
 def used_log_rate(cfg: RunConfig) -> tuple[RunConfig, float | None]:
@@ -134,9 +140,11 @@ def used_log_rate(cfg: RunConfig) -> tuple[RunConfig, float | None]:
 def check_steps(cfg: RunConfig) -> None:
     """Refuse (ConfigError) a run of zero control steps (nothing would be measured)."""
     if n_control_steps(cfg) < 1:
-        raise ConfigError(f"sim.duration = {cfg.sim.duration:g} s is shorter than half a control "
-                          f"period ({cfg.sim.control_period:g} s): no control step would run; use "
-                          "a longer --duration")
+        raise ConfigError(
+            f"sim.duration = {cfg.sim.duration:g} s is shorter than half a control "
+            f"period ({cfg.sim.control_period:g} s): no control step would run; use "
+            "a longer --duration"
+        )
 
 
 def log_bytes_per_sample(n_alpha: int) -> int:
@@ -179,17 +187,26 @@ def check_log_space(cfg: RunConfig, folder: Path) -> None:
     s = sampling(cfg)
     fit = max(free * 0.5, 0) / max(need, 1) * s["rate_hz"]
     hint = f"--log-rate {fit:.3g}" if fit >= 1e-3 else "a shorter --duration"
-    raise ConfigError(f"the log needs up to {_fmt_bytes(need)} ({n_samples} samples at "
-                      f"{s['rate_hz']:g} Hz) but {_existing_parent(folder)} has {_fmt_bytes(free)} "
-                      f"free: use {hint} (or --out on a larger disk)")
+    raise ConfigError(
+        f"the log needs up to {_fmt_bytes(need)} ({n_samples} samples at "
+        f"{s['rate_hz']:g} Hz) but {_existing_parent(folder)} has {_fmt_bytes(free)} "
+        f"free: use {hint} (or --out on a larger disk)"
+    )
 
 
 def status_record(rollout: Rollout, t: float) -> dict:
     """The log's ``status`` metadata: how the run ended, when, and its metrics."""
-    return {"finished": rollout.finished, "stopped_by": rollout.stopped_by, "t": t,
-            "error": rollout.error, "diverged": rollout.diverged, "reason": rollout.reason,
-            "t_diverged": rollout.t_diverged, "n_steps": rollout.n_steps,
-            "metrics": rollout.metrics}
+    return {
+        "finished": rollout.finished,
+        "stopped_by": rollout.stopped_by,
+        "t": t,
+        "error": rollout.error,
+        "diverged": rollout.diverged,
+        "reason": rollout.reason,
+        "t_diverged": rollout.t_diverged,
+        "n_steps": rollout.n_steps,
+        "metrics": rollout.metrics,
+    }
 
 
 def _describe(exc: BaseException) -> tuple[str, str]:
@@ -206,9 +223,20 @@ def _describe(exc: BaseException) -> tuple[str, str]:
     return "error", text
 
 
-def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | None = None,
-                    progress: bool = False, stop=None, sinks=(), background: bool = True,
-                    sim: Simulation | None = None, live=None, requested_rate=None) -> Rollout:
+def simulate_logged(
+    cfg: RunConfig,
+    path: str | Path,
+    *,
+    model=None,
+    xml: str | None = None,
+    progress: bool = False,
+    stop=None,
+    sinks=(),
+    background: bool = True,
+    sim: Simulation | None = None,
+    live=None,
+    requested_rate=None,
+) -> Rollout:
     """Simulate ``cfg`` with its log written to ``path`` (MCAP, every ``log.rate_hz`` sample):
     metadata ``config`` (the resolved config, flat, plus package versions and ``sampling``),
     the MJCF attached, the 3D scene for Foxglove (``log.scene``: /tf at ``log.scene_rate_hz``,
@@ -227,8 +255,9 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
         model, xml = build_model(cfg, return_xml=True)
     sim = sim if sim is not None else Simulation(cfg, model=model)
     meta = {**cfg.to_dict(), "versions": versions(), "sampling": sampling(cfg, requested_rate)}
-    writer = LogWriter(str(path), n_alpha=len(cfg.params.alpha()), config=meta,
-                       attachments={f"{cfg.plant}.xml": xml.encode()})
+    writer = LogWriter(
+        str(path), n_alpha=len(cfg.params.alpha()), config=meta, attachments={f"{cfg.plant}.xml": xml.encode()}
+    )
     scene = None
     if cfg.log.scene:
         from umsnn_mj.log import scene as sc
@@ -239,8 +268,7 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
     out = BackgroundWriter(writer) if background else writer
     stride = cfg.log.stride(cfg.sim.control_period)
     try:
-        rollout = sim.run(sinks=[log_sink(out, stride, scene=scene, live=live), *sinks],
-                          progress=progress, stop=stop)
+        rollout = sim.run(sinks=[log_sink(out, stride, scene=scene, live=live), *sinks], progress=progress, stop=stop)
         rollout = late_stop(sim, rollout, stop)
         if background:
             out.drain()
@@ -261,6 +289,7 @@ def simulate_logged(cfg: RunConfig, path: str | Path, *, model=None, xml: str | 
 
 # --- stopping on signals ---------------------------------------------------------------------
 
+
 def late_stop(sim: Simulation, rollout: Rollout, stop) -> Rollout:
     """``rollout``, marked stopped if ``stop()`` asked for it after the loop's last check (a
     signal during the last chunk): the request is never dropped."""
@@ -274,6 +303,7 @@ def interruptible_sleep(stop, *, slice_s: float = 0.05):
     """A ``sleep(seconds)`` that raises :class:`Interrupted` as soon as ``stop()`` names a
     signal (a paced --live --realtime run then stops within ``slice_s``, not at the end of
     its chunk)."""
+
     def sleep(seconds: float) -> None:
         end = time.perf_counter() + seconds
         while True:
@@ -330,6 +360,7 @@ def stop_on_signals(signals=("SIGINT", "SIGTERM", "SIGHUP")):
 
 # --- the run directory -------------------------------------------------------------------------
 
+
 def default_run_dir(cfg: RunConfig, root: str | Path = "runs") -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path(root) / f"{stamp}-{cfg.plant}-{cfg.preset}"
@@ -359,10 +390,11 @@ def _write_json(path: Path, obj) -> None:
 
 def check_out(run_dir: Path) -> None:
     """Refuse a run directory whose name (or its partial/incomplete twin) is taken."""
-    for path, what in ((run_dir, "holds a run"),
-                       (run_dir.with_name(run_dir.name + SUFFIX_INCOMPLETE), "holds an incomplete run"),
-                       (run_dir.with_name(run_dir.name + SUFFIX_PARTIAL),
-                        "exists (a run is writing there, or was killed)")):
+    for path, what in (
+        (run_dir, "holds a run"),
+        (run_dir.with_name(run_dir.name + SUFFIX_INCOMPLETE), "holds an incomplete run"),
+        (run_dir.with_name(run_dir.name + SUFFIX_PARTIAL), "exists (a run is writing there, or was killed)"),
+    ):
         if path.exists():
             raise ConfigError(f"output directory {path} {what}: choose another --out or remove it")
 
@@ -378,8 +410,9 @@ def _make_dir(partial: Path) -> list[Path]:
         probe.unlink()
     except OSError as exc:
         _remove_empty(created)
-        raise ConfigError(f"cannot create the output directory {partial}: {exc.strerror or exc}; "
-                          "choose another --out") from None
+        raise ConfigError(
+            f"cannot create the output directory {partial}: {exc.strerror or exc}; choose another --out"
+        ) from None
     return created
 
 
@@ -411,13 +444,20 @@ def start_live(cfg: RunConfig, model, *, port: int = 8765, realtime: bool = Fals
 
     scene = SceneStream(model, cfg.plant, rate_hz=cfg.log.scene_rate_hz) if cfg.log.scene else None
     kw = {"sleep": interruptible_sleep(stop)} if stop is not None else {}
-    return LiveServer(port=port, realtime=realtime, scene=scene, n_alpha=len(cfg.params.alpha()),
-                      **kw)
+    return LiveServer(port=port, realtime=realtime, scene=scene, n_alpha=len(cfg.params.alpha()), **kw)
 
 
-def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool = True,
-               log: bool = True, stop=None, live: dict | None = None,
-               requested_rate=None, sinks=()) -> tuple[Path, Rollout, dict]:
+def run_to_dir(
+    cfg: RunConfig,
+    *,
+    out: str | Path | None = None,
+    progress: bool = True,
+    log: bool = True,
+    stop=None,
+    live: dict | None = None,
+    requested_rate=None,
+    sinks=(),
+) -> tuple[Path, Rollout, dict]:
     """Simulate ``cfg`` into a run directory (see the module docstring); returns
     (dir, rollout, metrics). A run stopped by ``stop()`` returns normally (its dir is
     ``.incomplete``); one stopped by an exception raises :class:`RunStoppedError` (or the
@@ -439,19 +479,31 @@ def run_to_dir(cfg: RunConfig, *, out: str | Path | None = None, progress: bool 
         server = start_live(cfg, model, stop=stop, **live)  # a busy port fails here, before any output
         import sys
 
-        print(f"live: {server.url}  (Foxglove: open a connection to it; {server.app_url()})",
-              file=sys.stderr)
+        print(f"live: {server.url}  (Foxglove: open a connection to it; {server.app_url()})", file=sys.stderr)
     try:
-        return _run_in_dir(cfg, run_dir, model, xml, sim, progress=progress, log=log, stop=stop,
-                           live=server, t_start=t_start, age=age, requested_rate=requested_rate,
-                           sinks=sinks)
+        return _run_in_dir(
+            cfg,
+            run_dir,
+            model,
+            xml,
+            sim,
+            progress=progress,
+            log=log,
+            stop=stop,
+            live=server,
+            t_start=t_start,
+            age=age,
+            requested_rate=requested_rate,
+            sinks=sinks,
+        )
     finally:
         if server is not None:
             server.close()
 
 
-def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age,
-                requested_rate=None, sinks=()):
+def _run_in_dir(
+    cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_start, age, requested_rate=None, sinks=()
+):
     partial = run_dir.with_name(run_dir.name + SUFFIX_PARTIAL)
     created = _make_dir(partial)
     if log:
@@ -467,15 +519,23 @@ def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_s
             stored["requested"] = {"log.rate_hz": requested_rate}
         _write_json(partial / "config.json", stored)
         if log:
-            rollout = simulate_logged(cfg, partial / "log.mcap", model=model, xml=xml,
-                                      progress=progress, stop=stop, sim=sim, live=live,
-                                      requested_rate=requested_rate, sinks=sinks)
+            rollout = simulate_logged(
+                cfg,
+                partial / "log.mcap",
+                model=model,
+                xml=xml,
+                progress=progress,
+                stop=stop,
+                sim=sim,
+                live=live,
+                requested_rate=requested_rate,
+                sinks=sinks,
+            )
         else:
             rollout = late_stop(sim, sim.run(progress=progress, stop=stop, sinks=sinks), stop)
     except BaseException as exc:  # noqa: BLE001 - the data is kept, then the error reported
         error = exc
-        rollout = getattr(exc, "rollout", None) or sim.result(stopped_by=_describe(exc)[0],
-                                                             error=_describe(exc)[1])
+        rollout = getattr(exc, "rollout", None) or sim.result(stopped_by=_describe(exc)[0], error=_describe(exc)[1])
     metrics = rollout.metrics
     final = run_dir if rollout.finished else run_dir.with_name(run_dir.name + SUFFIX_INCOMPLETE)
     notes = []
@@ -492,7 +552,7 @@ def _run_in_dir(cfg, run_dir, model, xml, sim, *, progress, log, stop, live, t_s
         last = ""
         if log and (final / "log.mcap").is_file():
             last = f"; the log (whole chunks) is in {final}"
-        msg = (f"run stopped at t = {sim.t:.4g} s: {text}{last}" + ("; " + "; ".join(notes) if notes else ""))
+        msg = f"run stopped at t = {sim.t:.4g} s: {text}{last}" + ("; " + "; ".join(notes) if notes else "")
         err = RunStoppedError(msg)
         if stopped_by in SIGNAL_EXIT:
             err.exit_code = SIGNAL_EXIT[stopped_by]
@@ -517,14 +577,19 @@ def peak_rss_mb() -> float | None:
 def _timing(sim: Simulation, t_start: float, age: float | None) -> dict:
     """Wall-clock figures of this execution (they vary from run to run; nothing else does)."""
     first = sim.first_step_wall
-    return {"peak_rss_mb": peak_rss_mb(), "first_step_after_start_s": (first - t_start + age) if first and age is not None else None,
-            "first_step_after_run_to_dir_s": (first - t_start) if first else None,
-            "loop_s": sim.loop_seconds, "total_s": time.time() - t_start, "fast": sim.fast,
-            "steps": sim.k, "steps_per_s": sim.k / sim.loop_seconds if sim.loop_seconds else None}
+    return {
+        "peak_rss_mb": peak_rss_mb(),
+        "first_step_after_start_s": (first - t_start + age) if first and age is not None else None,
+        "first_step_after_run_to_dir_s": (first - t_start) if first else None,
+        "loop_s": sim.loop_seconds,
+        "total_s": time.time() - t_start,
+        "fast": sim.fast,
+        "steps": sim.k,
+        "steps_per_s": sim.k / sim.loop_seconds if sim.loop_seconds else None,
+    }
 
 
-def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed=None,
-                   log_rate=None) -> RunConfig:
+def resolve_config(plant: str, preset: str, overrides=(), *, duration=None, seed=None, log_rate=None) -> RunConfig:
     from umsnn_mj.sim.config import apply_overrides
     from umsnn_mj.sim.presets import get_preset
 
@@ -553,8 +618,7 @@ def _mujoco_warnings_kept():
         mujoco.set_mju_user_warning(old)
 
 
-def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, log_rate=None,
-            live=None) -> int:
+def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, log_rate=None, live=None) -> int:
     import sys
 
     from umsnn_mj.errors import DivergenceError
@@ -564,23 +628,32 @@ def run_cli(*, plant, preset, overrides, duration, seed, out, progress, video, l
     cfg, requested = used_log_rate(cfg)
     asked = log_rate is not None or any(str(o).startswith("log.rate_hz=") for o in overrides)
     if requested is not None and asked:
-        print(f"umsnn-mj run: log.rate_hz {requested:g} cannot be kept with a "
-              f"{cfg.sim.control_period:g} s control period: the log keeps {cfg.log.rate_hz:g} Hz "
-              "(so in config.json, the request beside it)", file=sys.stderr)
+        print(
+            f"umsnn-mj run: log.rate_hz {requested:g} cannot be kept with a "
+            f"{cfg.sim.control_period:g} s control period: the log keeps {cfg.log.rate_hz:g} Hz "
+            "(so in config.json, the request beside it)",
+            file=sys.stderr,
+        )
     with stop_on_signals() as flag, _mujoco_warnings_kept():
-        run_dir, rollout, metrics = run_to_dir(cfg, out=out, progress=progress, stop=flag, live=live,
-                                               requested_rate=requested)
+        run_dir, rollout, metrics = run_to_dir(
+            cfg, out=out, progress=progress, stop=flag, live=live, requested_rate=requested
+        )
     rows = claims_table(metrics, cfg.plant)
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
-    print(f"\n{cfg.plant} / {cfg.preset}: {metrics['n_steps']} control steps, t_end = "
-          f"{metrics['t_end']:.3f} s  ->  {run_dir}")
+    print(
+        f"\n{cfg.plant} / {cfg.preset}: {metrics['n_steps']} control steps, t_end = "
+        f"{metrics['t_end']:.3f} s  ->  {run_dir}"
+    )
     print(f"  {'claim':<{w0}}  {'paper':<{w1}}  ours")
     for a, b, c in rows:
         print(f"  {a:<{w0}}  {b:<{w1}}  {c}")
     if rollout.stopped_by:
-        print(f"umsnn-mj run: stopped by {rollout.stopped_by} at t = {rollout.n_steps * cfg.sim.control_period:.4g} s; "
-              f"log and metrics up to there in {run_dir}", file=sys.stderr)
+        print(
+            f"umsnn-mj run: stopped by {rollout.stopped_by} at t = {rollout.n_steps * cfg.sim.control_period:.4g} s; "
+            f"log and metrics up to there in {run_dir}",
+            file=sys.stderr,
+        )
         return SIGNAL_EXIT.get(rollout.stopped_by, 1)
     if video:
         from umsnn_mj.viz.video import format_render_stats, render_file

@@ -88,8 +88,7 @@ def build_model(cfg: RunConfig, *, return_xml: bool = False):
     from umsnn_mj.models import check_plant_model, check_user_model, load_user_model, overwritten_values
 
     plant = get_plant(cfg.plant)
-    kw = dict(timestep=cfg.sim.timestep, integrator=cfg.sim.integrator,
-              motor_limit=cfg.sim.motor_limit)
+    kw = dict(timestep=cfg.sim.timestep, integrator=cfg.sim.integrator, motor_limit=cfg.sim.motor_limit)
     if cfg.mjcf and not cfg.mjcf_params:
         out = load_user_model(cfg.mjcf, return_xml=return_xml, **kw)
     else:
@@ -176,7 +175,7 @@ class Chunk:
 
     def sampled(self, stride: int = 1) -> np.ndarray:
         """The rows of the steps k with k % stride == 0 (a view)."""
-        return self.rows[(-self.k0) % stride::stride]
+        return self.rows[(-self.k0) % stride :: stride]
 
     def topics(self, stride: int = 1) -> dict[str, dict[str, np.ndarray]]:
         """Views per topic/field of the steps k with k % stride == 0."""
@@ -216,9 +215,11 @@ def _torque_reason(tau: float, sim, t: float) -> str:
 
 
 def _state_bad(data, qadr, vadr, sim, bad_qacc) -> bool:
-    return bool(data.warning[bad_qacc].number > 0
-                or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
-                or max(np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max)
+    return bool(
+        data.warning[bad_qacc].number > 0
+        or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+        or max(np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max
+    )
 
 
 class Simulation:
@@ -234,8 +235,7 @@ class Simulation:
     :meth:`result` still describes the steps done (metrics up to the last whole chunk).
     """
 
-    def __init__(self, cfg: RunConfig, *, model=None, fast: bool | None = None,
-                 controller: Controller | None = None):
+    def __init__(self, cfg: RunConfig, *, model=None, fast: bool | None = None, controller: Controller | None = None):
         plant = get_plant(cfg.plant)
         self.cfg, self.sim, self.plant = cfg, cfg.sim, plant
         self.model = model if model is not None else build_model(cfg)
@@ -260,9 +260,14 @@ class Simulation:
         self.width = max(s.stop for s in self.cols.values())
         self.chunk = chunk_steps(cfg.sim.control_every)
         self.buf = np.zeros((min(self.chunk, max(self.n, 1)), self.width))
-        self.metrics = OnlineMetrics(plant=cfg.plant, dt=self.dt_c, settle_time=cfg.sim.settle_time,
-                                     band=cfg.sim.band, tau_alarm=cfg.sim.tau_alarm,
-                                     cycle=cart_cycle(cfg.reference) if plant.cyclic else None)
+        self.metrics = OnlineMetrics(
+            plant=cfg.plant,
+            dt=self.dt_c,
+            settle_time=cfg.sim.settle_time,
+            band=cfg.sim.band,
+            tau_alarm=cfg.sim.tau_alarm,
+            cycle=cart_cycle(cfg.reference) if plant.cyclic else None,
+        )
         self.k = 0  # control steps done
         self.reason, self.t_diverged = "", None
         self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -295,8 +300,14 @@ class Simulation:
         if progress:
             from umsnn_mj.progress import bar as tqdm
 
-            bar = tqdm(total=self.n, unit="step", desc=f"{self.cfg.plant}/{self.cfg.preset}",
-                       mininterval=0.5, dynamic_ncols=True, unit_scale=True)
+            bar = tqdm(
+                total=self.n,
+                unit="step",
+                desc=f"{self.cfg.plant}/{self.cfg.preset}",
+                mininterval=0.5,
+                dynamic_ncols=True,
+                unit_scale=True,
+            )
         stopped_by = None
         t_loop = time.perf_counter()
         self.first_step_wall = time.time()
@@ -308,10 +319,10 @@ class Simulation:
                 k0 = self.k
                 k1 = min(self.n, k0 + self.chunk)
                 ref = self.ref.next(k1 - k0)
-                rows = self.buf[:k1 - k0]
+                rows = self.buf[: k1 - k0]
                 pert = self.perturb.rows(k0, k1 - k0, self.pbuf)
                 k_done, self.reason, self.t_diverged = self._kernel(k0, k1, ref, rows, pert)
-                chunk = Chunk(k0, rows[:k_done - k0], self.cols, self.dt_c)
+                chunk = Chunk(k0, rows[: k_done - k0], self.cols, self.dt_c)
                 self._account(chunk)
                 self.k = k_done
                 for sink in sinks:
@@ -329,8 +340,9 @@ class Simulation:
         q = c("/state", "q")
         # the plant's own error q - q_d: the law's q_tilde differs when its measurements are
         # perturbed or its passive error wrapped (controller.wrap_qn); otherwise it is the same
-        self.metrics.update(chunk.k0, chunk.t, q, q - c("/reference", "q_d"), c("/control", "tau"),
-                            c("/nn", "chi"), c("/nn", "chi_hat"))
+        self.metrics.update(
+            chunk.k0, chunk.t, q, q - c("/reference", "q_d"), c("/control", "tau"), c("/nn", "chi"), c("/nn", "chi_hat")
+        )
 
     def result(self, *, stopped_by: str | None = None, error: str = "") -> Rollout:
         """The Rollout of the steps done so far."""
@@ -340,11 +352,18 @@ class Simulation:
         metrics = self.metrics.result(diverged=diverged, t_diverged=self.t_diverged)
         metrics["reason"] = self.reason
         topics = self._recorder.topics(self.width, self.cols) if self._recorder is not None else {}
-        return Rollout(config=self.cfg, n_steps=self.k, metrics=metrics, diverged=diverged,
-                       reason=self.reason, t_diverged=self.t_diverged, stopped_by=stopped_by,
-                       error=error, topics=topics,
-                       extra={"loop_seconds": self.loop_seconds, "fast": self.fast,
-                              "first_step_wall": self.first_step_wall})
+        return Rollout(
+            config=self.cfg,
+            n_steps=self.k,
+            metrics=metrics,
+            diverged=diverged,
+            reason=self.reason,
+            t_diverged=self.t_diverged,
+            stopped_by=stopped_by,
+            error=error,
+            topics=topics,
+            extra={"loop_seconds": self.loop_seconds, "fast": self.fast, "first_step_wall": self.first_step_wall},
+        )
 
     @property
     def t(self) -> float:
@@ -354,9 +373,14 @@ class Simulation:
     # --- the compiled kernel -----------------------------------------------------------------
     def _prepare_fast(self, law) -> None:
         fk, cfg, sim = self._fk, self.cfg, self.sim
-        self._gains = fk.pack_loop(law.gains, dt=self.dt_c, plant_code=self.plant.code,
-                                   tau_max=sim.tau_max, disturbance=sim.disturbance,
-                                   state_max=sim.state_max)
+        self._gains = fk.pack_loop(
+            law.gains,
+            dt=self.dt_c,
+            plant_code=self.plant.code,
+            tau_max=sim.tau_max,
+            disturbance=sim.disturbance,
+            state_max=sim.state_max,
+        )
         self._fstate, self._centres, self._zmap, self._bgains = law.state, law.centres, law.zmap, law.bgains
         n_nodes = len(law.centres)
         self._work = np.zeros(fk.work_size(self.plant.n_alpha, n_nodes))
@@ -365,12 +389,39 @@ class Simulation:
     def _fast_chunk(self, k0, k1, ref, rows, pert):
         """Returns (steps done, reason or "", t_diverged)."""
         fk, sim, data, dt_c, pt = self._fk, self.sim, self.data, self.dt_c, self.perturb
-        k_new, code = fk.run_chunk(k0, k1, dt_c, sim.control_every, fk.MJ_STEP, self.model._address,
-                                   data._address, data.warning.number, self.bad_qacc, data.qpos,
-                                   data.qvel, self._qadr64, self._vadr64, data.ctrl, self.act,
-                                   data.qfrc_applied, ref, self._gains, self._centres, self._zmap, self._fstate,
-                                   self._ptrue, rows, self._work, pert, self._pgains, pt.mbuf, pt.tbuf,
-                                   pt.lag, self._bgains, self._pnom)
+        k_new, code = fk.run_chunk(
+            k0,
+            k1,
+            dt_c,
+            sim.control_every,
+            fk.MJ_STEP,
+            self.model._address,
+            data._address,
+            data.warning.number,
+            self.bad_qacc,
+            data.qpos,
+            data.qvel,
+            self._qadr64,
+            self._vadr64,
+            data.ctrl,
+            self.act,
+            data.qfrc_applied,
+            ref,
+            self._gains,
+            self._centres,
+            self._zmap,
+            self._fstate,
+            self._ptrue,
+            rows,
+            self._work,
+            pert,
+            self._pgains,
+            pt.mbuf,
+            pt.tbuf,
+            pt.lag,
+            self._bgains,
+            self._pnom,
+        )
         if code == fk.OK:
             if k_new == self.n:
                 return self._final_state(k_new)
@@ -378,15 +429,19 @@ class Simulation:
         t = (k_new - 1) * dt_c  # the last recorded step
         if code in (fk.NONFINITE_TAU, fk.TAU_BOUND):
             return k_new, _torque_reason(rows[k_new - 1 - k0, fk.C_TAU], sim, t), t
-        return k_new, _state_reason(int(code == fk.BAD_QACC), data.qpos, data.qvel, sim, t,
-                                    dt_c), t + dt_c
+        return k_new, _state_reason(int(code == fk.BAD_QACC), data.qpos, data.qvel, sim, t, dt_c), t + dt_c
 
     def _final_state(self, n: int):
         """The state left by the last step's physics."""
         if _state_bad(self.data, self.qadr, self.vadr, self.sim, self.bad_qacc):
             t = (n - 1) * self.dt_c
-            return n, _state_reason(self.data.warning[self.bad_qacc].number, self.data.qpos,
-                                    self.data.qvel, self.sim, t, self.dt_c), t + self.dt_c
+            return (
+                n,
+                _state_reason(
+                    self.data.warning[self.bad_qacc].number, self.data.qpos, self.data.qvel, self.sim, t, self.dt_c
+                ),
+                t + self.dt_c,
+            )
         return n, "", None
 
     # --- the law's own step, called from Python ------------------------------------------------
@@ -394,23 +449,37 @@ class Simulation:
         """Where the law's diagnostics go in a record row, and which fields keep the defaults
         (:mod:`umsnn_mj.control.base`)."""
         keys = set(type(self.ctrl).diagnostics_keys)
-        self._diag = [(key, self.cols[tuple(key.rsplit("/", 1))]) for key in type(self.ctrl).diagnostics_keys
-                      if key.startswith("/")]
+        self._diag = [
+            (key, self.cols[tuple(key.rsplit("/", 1))])
+            for key in type(self.ctrl).diagnostics_keys
+            if key.startswith("/")
+        ]
         self._chi = "rho" in keys and "rho_dot" in keys  # the law's rho: /nn chi is evaluated
-        self._defaults = {f"{tp}/{f}" for tp in ("/errors", "/control", "/adaptation", "/nn")
-                          for f in TOPICS[tp] if (tp, f) not in (("/control", "tau"),
-                                                                 ("/control", "tau_applied"))} - keys
+        self._defaults = {
+            f"{tp}/{f}"
+            for tp in ("/errors", "/control", "/adaptation", "/nn")
+            for f in TOPICS[tp]
+            if (tp, f) not in (("/control", "tau"), ("/control", "tau_applied"))
+        } - keys
         self._y, self._ytrue = np.zeros(4), np.zeros(4)
 
     def _plain_chunk(self, k0, k1, ref, rows, pert):
         """The loop with the law's ``step`` called once per control period; the perturbation
         channels and the state check are the compiled loop's own functions."""
         n, reason, t_div = self._plain_steps(k0, k1, ref, rows, pert)
-        self._fill_defaults(rows[:n - k0])
+        self._fill_defaults(rows[: n - k0])
         return n, reason, t_div
 
     def _plain_steps(self, k0, k1, ref, rows, pert):
-        fk, cfg, sim, data, model, dt_c, pt = self._fk, self.cfg, self.sim, self.data, self.model, self.dt_c, self.perturb
+        fk, cfg, sim, data, model, dt_c, pt = (
+            self._fk,
+            self.cfg,
+            self.sim,
+            self.data,
+            self.model,
+            self.dt_c,
+            self.perturb,
+        )
         n = k1 - k0
         rows[:n] = 0.0
         cols, diag, chi_on = self.cols, self._diag, self._chi
@@ -420,11 +489,11 @@ class Simulation:
         # what depends on t alone, for the whole chunk: time, reference, disturbance, pushes
         t_all = np.arange(k0, k1) * dt_c
         rows[:n, 0] = t_all
-        rows[:n, cols[("/reference", "q_d")].start:cols[("/reference", "qddot_d")].stop] = ref[:n]
+        rows[:n, cols[("/reference", "q_d")].start : cols[("/reference", "qddot_d")].stop] = ref[:n]
         true = cfg.true_params()
         if sim.disturbance:
-            rows[:n, c_dist:c_dist + 2] = self.plant.module.disturbance(t_all, true).T
-        rows[:n, cols[("/disturbance", "push")]] = pert[:n, P_PUSH:P_PUSH + 2]
+            rows[:n, c_dist : c_dist + 2] = self.plant.module.disturbance(t_all, true).T
+        rows[:n, cols[("/disturbance", "push")]] = pert[:n, P_PUSH : P_PUSH + 2]
         chi_fn, ptrue = self.plant.module.chi_packed, self._ptrue
         step, diagnostics, ctrl = self.ctrl.step, self.ctrl.diagnostics, self.ctrl
         qpos, qvel, ctrl_arr, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
@@ -438,8 +507,8 @@ class Simulation:
             prow = pert[j]
             # the plant's state into /state, what the law sees into /errors (the reference is
             # subtracted per chunk, unless the law fills /errors itself)
-            y = r[c_qt:c_qt + 4]
-            measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, r[c_q:c_q + 4], y)
+            y = r[c_qt : c_qt + 4]
+            measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, r[c_q : c_q + 4], y)
             q, qd = y[0:2].copy(), y[2:4].copy()
             tau = step(k * dt_c, q, qd, Reference(ref[j].copy()))
             if type(tau) is not float:
@@ -455,8 +524,7 @@ class Simulation:
             if not abs(tau) <= tau_max:  # also NaN
                 r[c_app] = np.nan  # nothing applied: the run stops here
                 return k + 1, _torque_reason(tau, sim, k * dt_c), k * dt_c
-            r[c_app] = apply(k, tau, prow, pg, tbuf, lag, ctrl_arr, act, qfrc, vadr64, r[c_dist],
-                             r[c_dist + 1])
+            r[c_app] = apply(k, tau, prow, pg, tbuf, lag, ctrl_arr, act, qfrc, vadr64, r[c_dist], r[c_dist + 1])
             for _ in range(n_sub):
                 mj_step(model, data)
             if warn[bad] > 0 or check(qpos, qvel, qadr64, vadr64, state_max) != OK:
@@ -490,8 +558,9 @@ def _torque(tau, ctrl) -> float:
     except (TypeError, ValueError):
         from umsnn_mj.errors import ConfigError
 
-        raise ConfigError(f"law {type(ctrl).__name__}: step returned {tau!r}; it must return the "
-                          f"torque as one float") from None
+        raise ConfigError(
+            f"law {type(ctrl).__name__}: step returned {tau!r}; it must return the torque as one float"
+        ) from None
 
 
 class PlantIO:
@@ -527,8 +596,18 @@ class PlantIO:
 
     def measure(self, k: int, data) -> np.ndarray:
         """[q, qdot] as the law sees it at step k (``self.ytrue``: the plant's)."""
-        self.fk.measure(k, data.qpos, data.qvel, self.qadr64, self.vadr64, self.prow(k), self.pg,
-                        self.perturb.mbuf, self.ytrue, self.y)
+        self.fk.measure(
+            k,
+            data.qpos,
+            data.qvel,
+            self.qadr64,
+            self.vadr64,
+            self.prow(k),
+            self.pg,
+            self.perturb.mbuf,
+            self.ytrue,
+            self.y,
+        )
         return self.y
 
     def actuate(self, k: int, u: float, data) -> float:
@@ -537,17 +616,26 @@ class PlantIO:
         prow = self.prow(k)
         tau = self.fk.actuate(k, float(u), prow, self.pg, self.perturb.tbuf, self.perturb.lag)
         data.ctrl[self.act] = tau
-        td = (self.plant.module.disturbance(k * self.dt, self._true) if self.cfg.sim.disturbance
-              else np.zeros(2))
+        td = self.plant.module.disturbance(k * self.dt, self._true) if self.cfg.sim.disturbance else np.zeros(2)
         if self.perturb.pushes:
-            data.qfrc_applied[self.vadr] = -td + prow[P_PUSH:P_PUSH + 2]
+            data.qfrc_applied[self.vadr] = -td + prow[P_PUSH : P_PUSH + 2]
         else:
             data.qfrc_applied[self.vadr] = -td
         return tau
 
 
-def simulate(cfg: RunConfig, *, sinks=(), keep: bool | int = False, progress: bool = False,
-             model=None, fast: bool | None = None, stop=None, controller: Controller | None = None) -> Rollout:
+def simulate(
+    cfg: RunConfig,
+    *,
+    sinks=(),
+    keep: bool | int = False,
+    progress: bool = False,
+    model=None,
+    fast: bool | None = None,
+    stop=None,
+    controller: Controller | None = None,
+) -> Rollout:
     """Run the closed loop for ``cfg`` (see :class:`Simulation` and :meth:`Simulation.run`)."""
     return Simulation(cfg, model=model, fast=fast, controller=controller).run(
-        sinks=sinks, keep=keep, progress=progress, stop=stop)
+        sinks=sinks, keep=keep, progress=progress, stop=stop
+    )

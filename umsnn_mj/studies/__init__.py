@@ -6,8 +6,15 @@ resumable results folder; :func:`summarize` draws and tabulates them.
 """
 
 from umsnn_mj.studies.spec import Spec, expand, load_spec, parse_spec
-from umsnn_mj.studies.sweep import (SweepError, bench_sweep, consolidate, result_rows, run_sweep,
-                                    summarize_cli, sweep_cli)
+from umsnn_mj.studies.sweep import (
+    SweepError,
+    bench_sweep,
+    consolidate,
+    result_rows,
+    run_sweep,
+    summarize_cli,
+    sweep_cli,
+)
 
 
 def summarize(out, **kw):
@@ -17,5 +24,17 @@ def summarize(out, **kw):
     return _summarize(out, **kw)
 
 
-__all__ = ["Spec", "SweepError", "bench_sweep", "consolidate", "expand", "load_spec", "parse_spec",
-           "result_rows", "run_sweep", "summarize", "summarize_cli", "sweep_cli"]
+__all__ = [
+    "Spec",
+    "SweepError",
+    "bench_sweep",
+    "consolidate",
+    "expand",
+    "load_spec",
+    "parse_spec",
+    "result_rows",
+    "run_sweep",
+    "summarize",
+    "summarize_cli",
+    "sweep_cli",
+]

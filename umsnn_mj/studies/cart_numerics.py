@@ -55,13 +55,17 @@ class Setting:
 
     @property
     def label(self) -> str:
-        return (f"{self.integrator} {self.contact} {self.cone} ns{self.noslip} "
-                f"it{self.iterations} tol{self.tolerance:g}")
+        return f"{self.integrator} {self.contact} {self.cone} ns{self.noslip} it{self.iterations} tol{self.tolerance:g}"
 
     def model_options(self) -> dict:
-        return {"integrator": self.integrator, "contact": self.contact, "cone": self.cone,
-                "noslip_iterations": self.noslip, "iterations": self.iterations,
-                "tolerance": self.tolerance}
+        return {
+            "integrator": self.integrator,
+            "contact": self.contact,
+            "cone": self.cone,
+            "noslip_iterations": self.noslip,
+            "iterations": self.iterations,
+            "tolerance": self.tolerance,
+        }
 
 
 REFERENCE = Setting()  # RK4, box corners, elliptic, noslip 20, solver 100 / 1e-8 (MuJoCo's)
@@ -78,14 +82,25 @@ def mjcf_setting(path=None) -> Setting:
     names = vibro_cart.cart_contact_geoms(model)
     contact = "box" if names == ["cart"] else None
     for key, shape in vibro_cart.CONTACTS.items():
-        if shape is not None and len(names) == len(shape[1]) and all(
+        if (
+            shape is not None
+            and len(names) == len(shape[1])
+            and all(
                 model.geom_type[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)]
-                == getattr(mujoco.mjtGeom, f"mjGEOM_{shape[0].upper()}") for n in names):
+                == getattr(mujoco.mjtGeom, f"mjGEOM_{shape[0].upper()}")
+                for n in names
+            )
+        ):
             contact = key
     cone = "elliptic" if model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else "pyramidal"
-    return Setting(integrator=integ, contact=contact, cone=cone,
-                   noslip=int(model.opt.noslip_iterations), iterations=int(model.opt.iterations),
-                   tolerance=float(model.opt.tolerance))
+    return Setting(
+        integrator=integ,
+        contact=contact,
+        cone=cone,
+        noslip=int(model.opt.noslip_iterations),
+        iterations=int(model.opt.iterations),
+        tolerance=float(model.opt.tolerance),
+    )
 
 
 def _e(**kw) -> Setting:
@@ -97,10 +112,17 @@ GRID = (
     REFERENCE,
     dataclasses.replace(REFERENCE, integrator="implicitfast"),
     _e(),
-    _e(contact="spheres"), _e(contact="capsule"), _e(contact="sphere"),
-    _e(cone="pyramidal"), _e(noslip=0), _e(noslip=5), _e(cone="pyramidal", noslip=0),
+    _e(contact="spheres"),
+    _e(contact="capsule"),
+    _e(contact="sphere"),
+    _e(cone="pyramidal"),
+    _e(noslip=0),
+    _e(noslip=5),
+    _e(cone="pyramidal", noslip=0),
     _e(iterations=5, tolerance=1e-6),
-    _e(contact="spheres", noslip=0), _e(contact="capsule", noslip=0), _e(contact="sphere", noslip=0),
+    _e(contact="spheres", noslip=0),
+    _e(contact="capsule", noslip=0),
+    _e(contact="sphere", noslip=0),
     _e(contact="sphere", noslip=5),
     _e(contact="sphere", noslip=0, iterations=5, tolerance=1e-6),
 )
@@ -112,27 +134,52 @@ DEFAULT = _e(contact="spheres", noslip=0)
 # Tolerances against REFERENCE: (figure, kind, bound, reason). kind "rel": |x / x_reference - 1|;
 # "range": |x - x_reference| / (reference's torque range); "abs": |x| itself.
 TOLERANCES = (
-    ("travel_cm", "rel", 0.01,
-     ("the cart's travel per cycle within 1 % of the reference setting's 7.11 cm (the figure "
-     "the paper gives is 'about 7 cm'; x_d is 6.99 cm, 1.7 % below)")),
-    ("theta_err_max", "rel", 0.25,
-     ("max |theta error| after 1 s is ~6e-5 rad, 1/800 of the task's 0.05 rad; the integrators "
-     "differ by their own truncation (measured: Euler 12 % below RK4), 25 % keeps the figure's "
-     "first digit")),
-    ("tau_min", "range", 0.01,
-     ("the torque follows the reference; 1 % of the range (1e-2 N m) is the printed figure's "
-     "last digit")),
+    (
+        "travel_cm",
+        "rel",
+        0.01,
+        (
+            "the cart's travel per cycle within 1 % of the reference setting's 7.11 cm (the figure "
+            "the paper gives is 'about 7 cm'; x_d is 6.99 cm, 1.7 % below)"
+        ),
+    ),
+    (
+        "theta_err_max",
+        "rel",
+        0.25,
+        (
+            "max |theta error| after 1 s is ~6e-5 rad, 1/800 of the task's 0.05 rad; the integrators "
+            "differ by their own truncation (measured: Euler 12 % below RK4), 25 % keeps the figure's "
+            "first digit"
+        ),
+    ),
+    (
+        "tau_min",
+        "range",
+        0.01,
+        ("the torque follows the reference; 1 % of the range (1e-2 N m) is the printed figure's last digit"),
+    ),
     ("tau_max", "range", 0.01, "as tau_min"),
-    ("creep_drift_m", "abs", 1e-8,
-     ("the cross-check's creep bound: an exact Coulomb contact below its limit does not move; "
-     "1e-8 m is 1e-6 of the supra-threshold travel")),
-    ("creep_excursion_m", "abs", 1e-5,
-     "the cross-check's bound on the soft friction's elastic give (solref 0.02 s)"),
-    ("supra_travel_err", "abs", None,
-     "the cross-check's: |x(T) - stick-slip| <= 1 % of the analytic travel + 1e-5 m"),
-    ("cycle_travel_rel", "abs", 0.03,
-     ("the cross-check's: one default cycle within 3 % of the stick-slip cart (the soft "
-     "friction's turn-round, +1.7 % measured)")),
+    (
+        "creep_drift_m",
+        "abs",
+        1e-8,
+        (
+            "the cross-check's creep bound: an exact Coulomb contact below its limit does not move; "
+            "1e-8 m is 1e-6 of the supra-threshold travel"
+        ),
+    ),
+    ("creep_excursion_m", "abs", 1e-5, "the cross-check's bound on the soft friction's elastic give (solref 0.02 s)"),
+    ("supra_travel_err", "abs", None, "the cross-check's: |x(T) - stick-slip| <= 1 % of the analytic travel + 1e-5 m"),
+    (
+        "cycle_travel_rel",
+        "abs",
+        0.03,
+        (
+            "the cross-check's: one default cycle within 3 % of the stick-slip cart (the soft "
+            "friction's turn-round, +1.7 % measured)"
+        ),
+    ),
 )
 
 
@@ -159,10 +206,10 @@ def closed_loop(setting: Setting, *, duration: float, repeats: int = 1) -> dict:
     from umsnn_mj.studies.robustness import nominal_travel
 
     cfg = get_preset("vibro-cart")
-    cfg = apply_overrides(cfg, [f"sim.integrator={setting.integrator}", f"sim.timestep={STEP}",
-                                f"sim.duration={duration}"])
-    model = get_plant("vibro-cart").load_model(cfg.true_params(), timestep=STEP,
-                                               **setting.model_options())
+    cfg = apply_overrides(
+        cfg, [f"sim.integrator={setting.integrator}", f"sim.timestep={STEP}", f"sim.duration={duration}"]
+    )
+    model = get_plant("vibro-cart").load_model(cfg.true_params(), timestep=STEP, **setting.model_options())
     simulate(apply_overrides(cfg, ["sim.duration=0.01"]), model=model)  # warm-up (numba cache)
     wall = cpu = math.inf
     for _ in range(repeats):
@@ -172,13 +219,18 @@ def closed_loop(setting: Setting, *, duration: float, repeats: int = 1) -> dict:
         cpu = min(cpu, time.process_time() - c0)
     m = r.metrics
     travel = m.get("cart_travel_cycle_mean")
-    return {"wall_per_sim_s": wall / duration, "cpu_per_sim_s": cpu / duration,
-            "diverged": bool(m["diverged"]),
-            "travel_cm": None if travel is None else 100.0 * travel,
-            "x_d_travel_cm": 100.0 * nominal_travel(cfg),
-            "theta_err_max": m.get("max_theta"), "theta_err_rms": m.get("rms_theta"),
-            "tau_min": m["tau_min"], "tau_max": m["tau_max"],
-            "tau_total_variation": m["tau_total_variation"]}
+    return {
+        "wall_per_sim_s": wall / duration,
+        "cpu_per_sim_s": cpu / duration,
+        "diverged": bool(m["diverged"]),
+        "travel_cm": None if travel is None else 100.0 * travel,
+        "x_d_travel_cm": 100.0 * nominal_travel(cfg),
+        "theta_err_max": m.get("max_theta"),
+        "theta_err_rms": m.get("rms_theta"),
+        "tau_min": m["tau_min"],
+        "tau_max": m["tau_max"],
+        "tau_total_variation": m["tau_total_variation"],
+    }
 
 
 class _Analytic:
@@ -192,10 +244,12 @@ class _Analytic:
         self.motions = fr.cart_motions(self.p)
         self.cycle = fr.ReferenceMotion()
         self.creep_duration, self.supra_duration = creep_duration, supra_duration
-        self.supra = fr.analytic_stick_slip_cart(self.motions["supra-threshold"], self.p,
-                                                 supra_duration)["x_end"] if supra_duration else None
-        self.cycle_x = fr.analytic_stick_slip_cart(self.cycle, self.p,
-                                                   self.cycle.config.period)["x_end"]
+        self.supra = (
+            fr.analytic_stick_slip_cart(self.motions["supra-threshold"], self.p, supra_duration)["x_end"]
+            if supra_duration
+            else None
+        )
+        self.cycle_x = fr.analytic_stick_slip_cart(self.cycle, self.p, self.cycle.config.period)["x_end"]
 
 
 def prescribed(setting: Setting, ref: _Analytic, *, cycle: bool = True) -> dict:
@@ -207,8 +261,10 @@ def prescribed(setting: Setting, ref: _Analytic, *, cycle: bool = True) -> dict:
     kw = {"cone": cone, "noslip_iterations": noslip, "timestep": STEP, "model_options": opts}
     sub = ref.motions["sub-threshold"]
     r = fr.simulate_prescribed_cart(sub, ref.p, ref.creep_duration, **kw)
-    out = {"creep_drift_m": abs(fr._drift(r["t"], r["x"], 2 * np.pi / sub.w, sub.ramp)),
-           "creep_excursion_m": r["x_max"]}
+    out = {
+        "creep_drift_m": abs(fr._drift(r["t"], r["x"], 2 * np.pi / sub.w, sub.ramp)),
+        "creep_excursion_m": r["x_max"],
+    }
     if ref.supra_duration > 0:
         r = fr.simulate_prescribed_cart(ref.motions["supra-threshold"], ref.p, ref.supra_duration, **kw)
         out["supra_travel_err"] = abs(r["x_end"] - ref.supra)
@@ -240,24 +296,38 @@ def judge(row: dict, reference: dict) -> list[str]:
     return bad
 
 
-def run_study(*, grid=GRID, duration: float = 6.6, creep_duration: float = 5.0,
-              supra_duration: float = 5.0, cycle: bool = True, repeats: int = 2,
-              bare_steps: int = 20000, progress=print) -> dict:
+def run_study(
+    *,
+    grid=GRID,
+    duration: float = 6.6,
+    creep_duration: float = 5.0,
+    supra_duration: float = 5.0,
+    cycle: bool = True,
+    repeats: int = 2,
+    bare_steps: int = 20000,
+    progress=print,
+) -> dict:
     """Every setting of ``grid``: cost and answers, judged against the first (``REFERENCE``)."""
     from umsnn_mj.plants import get_plant
 
     if not grid or grid[0] != REFERENCE:
         raise ConfigError("the study's grid starts with the reference setting (REFERENCE)")
     if not (duration > 0 and creep_duration >= 3.0 and supra_duration >= 0):
-        raise ConfigError("cart-numerics: duration > 0, creep_duration >= 3 s (a full cycle "
-                          "after the 1 s ramp and one before the end), supra_duration >= 0")
+        raise ConfigError(
+            "cart-numerics: duration > 0, creep_duration >= 3 s (a full cycle "
+            "after the 1 s ramp and one before the end), supra_duration >= 0"
+        )
     ref = _Analytic(creep_duration, supra_duration)
     plant = get_plant("vibro-cart")
     rows = []
     for s in grid:
         model = plant.load_model(None, timestep=STEP, **s.model_options())
-        row = {"setting": s.label, **dataclasses.asdict(s), "contacts": _ncon(model),
-               "bare_us": _bare_us(model, bare_steps, repeats)}
+        row = {
+            "setting": s.label,
+            **dataclasses.asdict(s),
+            "contacts": _ncon(model),
+            "bare_us": _bare_us(model, bare_steps, repeats),
+        }
         row.update(closed_loop(s, duration=duration, repeats=repeats))
         row.update(prescribed(s, ref, cycle=cycle))
         rows.append(row)
@@ -270,12 +340,19 @@ def run_study(*, grid=GRID, duration: float = 6.6, creep_duration: float = 5.0,
         row["real_time_factor"] = 1.0 / row["cpu_per_sim_s"]
     ok = [r for r in rows if r["within"]]
     best = min(ok, key=lambda r: r["cpu_per_sim_s"])["setting"] if ok else None
-    return {"step_s": STEP, "duration_s": duration, "creep_duration_s": creep_duration,
-            "supra_duration_s": supra_duration, "repeats": repeats, "rows": rows,
-            "cheapest_within": best, "machine": _machine(), "mujoco": mujoco.__version__,
-            "date_utc": time.strftime("%Y-%m-%d", time.gmtime()),
-            "tolerances": [{"figure": n, "kind": k, "bound": b, "reason": why}
-                           for n, k, b, why in TOLERANCES]}
+    return {
+        "step_s": STEP,
+        "duration_s": duration,
+        "creep_duration_s": creep_duration,
+        "supra_duration_s": supra_duration,
+        "repeats": repeats,
+        "rows": rows,
+        "cheapest_within": best,
+        "machine": _machine(),
+        "mujoco": mujoco.__version__,
+        "date_utc": time.strftime("%Y-%m-%d", time.gmtime()),
+        "tolerances": [{"figure": n, "kind": k, "bound": b, "reason": why} for n, k, b, why in TOLERANCES],
+    }
 
 
 def _ncon(model) -> int:
@@ -291,14 +368,19 @@ def _machine() -> str:
 
 
 COLUMNS = (  # (key, header, format)
-    ("setting", "setting", "{}"), ("contacts", "contacts", "{}"),
-    ("bare_us", "mj_step (us)", "{:.2f}"), ("cpu_per_sim_s", "loop CPU s / sim s", "{:.2f}"),
+    ("setting", "setting", "{}"),
+    ("contacts", "contacts", "{}"),
+    ("bare_us", "mj_step (us)", "{:.2f}"),
+    ("cpu_per_sim_s", "loop CPU s / sim s", "{:.2f}"),
     ("wall_per_sim_s", "loop wall s / sim s", "{:.2f}"),
-    ("travel_cm", "travel (cm)", "{:.4f}"), ("x_d_travel_cm", "x_d (cm)", "{:.4f}"),
+    ("travel_cm", "travel (cm)", "{:.4f}"),
+    ("x_d_travel_cm", "x_d (cm)", "{:.4f}"),
     ("theta_err_max", "max theta err (rad)", "{:.2e}"),
-    ("tau_min", "tau min", "{:.4f}"), ("tau_max", "tau max", "{:.4f}"),
+    ("tau_min", "tau min", "{:.4f}"),
+    ("tau_max", "tau max", "{:.4f}"),
     ("tau_total_variation", "tau TV (N m)", "{:.2f}"),
-    ("creep_drift_m", "creep (m)", "{:.1e}"), ("creep_excursion_m", "excursion (m)", "{:.1e}"),
+    ("creep_drift_m", "creep (m)", "{:.1e}"),
+    ("creep_excursion_m", "excursion (m)", "{:.1e}"),
     ("supra_travel_err", "supra travel err (m)", "{:.1e}"),
     ("cycle_travel_rel", "cycle vs stick-slip", "{:.2%}"),
     ("within", "within", "{}"),
@@ -321,9 +403,11 @@ def markdown(study: dict) -> str:
     for r in study["rows"]:
         lines.append("| " + " | ".join(_cell(r, k, f) for k, _, f in COLUMNS) + " |")
     lines.append("")
-    lines.append(f"step {study['step_s']:g} s; closed loop over {study['duration_s']:g} s, best of "
-                 f"{study['repeats']}; creep over {study['creep_duration_s']:g} s; MuJoCo "
-                 f"{study['mujoco']}; {study['machine']}; {study['date_utc']}.")
+    lines.append(
+        f"step {study['step_s']:g} s; closed loop over {study['duration_s']:g} s, best of "
+        f"{study['repeats']}; creep over {study['creep_duration_s']:g} s; MuJoCo "
+        f"{study['mujoco']}; {study['machine']}; {study['date_utc']}."
+    )
     lines.append(f"cheapest setting within the tolerances: {study['cheapest_within']}")
     return "\n".join(lines) + "\n"
 
@@ -349,8 +433,9 @@ def check_out(out) -> Path:
             raise ConfigError(f"{out}: exists and is not a folder")
         foreign = sorted(p.name for p in out.iterdir() if p.name not in OUTPUTS)
         if foreign:
-            raise ConfigError(f"{out}: holds files this study did not write ({', '.join(foreign[:3])}); "
-                              "choose another --out")
+            raise ConfigError(
+                f"{out}: holds files this study did not write ({', '.join(foreign[:3])}); choose another --out"
+            )
     return out
 
 
@@ -373,8 +458,15 @@ def study_cli(*, quick: bool = False, out: str | None = None) -> int:
     """``umsnn-mj study cart-numerics``: the whole grid (``--quick``: two settings, short runs)."""
     root = check_out(Path(out) if out else Path("runs") / ("cart-numerics-quick" if quick else "cart-numerics"))
     if quick:
-        study = run_study(grid=QUICK_GRID, duration=0.2, creep_duration=3.0, supra_duration=0.0,
-                          cycle=False, repeats=1, bare_steps=2000)
+        study = run_study(
+            grid=QUICK_GRID,
+            duration=0.2,
+            creep_duration=3.0,
+            supra_duration=0.0,
+            cycle=False,
+            repeats=1,
+            bare_steps=2000,
+        )
     else:
         study = run_study()
     print(markdown(study), end="")

@@ -47,10 +47,18 @@ def collect(paths) -> list[dict]:
             raise ConfigError(f"leaderboard: {path} is not a robustness scorecard ({exc})") from None
         fams = list(card.get("families", {}))
         for law, s in laws.items():
-            rows.append({"plant": plant, "law": law, "overall": s.get("overall"),
-                         "families": {f: s.get("families", {}).get(f) for f in fams},
-                         "scorecard": str(path.parent), "seeds": card.get("seeds"),
-                         "rollouts": card.get("rollouts"), "quick": bool(card.get("quick"))})
+            rows.append(
+                {
+                    "plant": plant,
+                    "law": law,
+                    "overall": s.get("overall"),
+                    "families": {f: s.get("families", {}).get(f) for f in fams},
+                    "scorecard": str(path.parent),
+                    "seeds": card.get("seeds"),
+                    "rollouts": card.get("rollouts"),
+                    "quick": bool(card.get("quick")),
+                }
+            )
     return rows
 
 
@@ -59,8 +67,9 @@ def rank(rows: list[dict]) -> dict[str, list[dict]]:
     for r in rows:
         by_plant.setdefault(r["plant"], []).append(r)
     for plant in by_plant:
-        by_plant[plant].sort(key=lambda r: (-(r["overall"] if r["overall"] is not None else -1.0),
-                                            r["law"], r["scorecard"]))
+        by_plant[plant].sort(
+            key=lambda r: (-(r["overall"] if r["overall"] is not None else -1.0), r["law"], r["scorecard"])
+        )
     return dict(sorted(by_plant.items()))
 
 
@@ -69,18 +78,29 @@ def _cell(x) -> str:
 
 
 def markdown(ranked: dict[str, list[dict]]) -> str:
-    lines = ["# Leaderboard: robustness scorecards", "",
-             "Overall score: the mean over perturbation families of the fraction of rollouts that "
-             "succeeded at the family's non-zero levels (see each scorecard's task).", ""]
+    lines = [
+        "# Leaderboard: robustness scorecards",
+        "",
+        "Overall score: the mean over perturbation families of the fraction of rollouts that "
+        "succeeded at the family's non-zero levels (see each scorecard's task).",
+        "",
+    ]
     for plant, rows in ranked.items():
         fams = list(dict.fromkeys(f for r in rows for f in r["families"]))
-        lines += [f"## {plant}", "", "| rank | law | overall | " + " | ".join(fams)
-                  + " | seeds | rollouts | scorecard |", "|---|---|---|" + "---|" * (len(fams) + 3)]
+        lines += [
+            f"## {plant}",
+            "",
+            "| rank | law | overall | " + " | ".join(fams) + " | seeds | rollouts | scorecard |",
+            "|---|---|---|" + "---|" * (len(fams) + 3),
+        ]
         for i, r in enumerate(rows, 1):
             cells = [_cell(r["families"].get(f)) for f in fams]
-            lines.append(f"| {i} | {r['law']} | **{_cell(r['overall'])}** | " + " | ".join(cells)
-                         + f" | {r['seeds'] if r['seeds'] is not None else 'n/a'} | "
-                         f"{r['rollouts'] if r['rollouts'] is not None else 'n/a'} | {r['scorecard']} |")
+            lines.append(
+                f"| {i} | {r['law']} | **{_cell(r['overall'])}** | "
+                + " | ".join(cells)
+                + f" | {r['seeds'] if r['seeds'] is not None else 'n/a'} | "
+                f"{r['rollouts'] if r['rollouts'] is not None else 'n/a'} | {r['scorecard']} |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -92,8 +112,19 @@ def csv_text(ranked: dict[str, list[dict]]) -> str:
     w.writerow(["plant", "rank", "law", "overall", *fams, "seeds", "rollouts", "quick", "scorecard"])
     for plant, rows in ranked.items():
         for i, r in enumerate(rows, 1):
-            w.writerow([plant, i, r["law"], r["overall"], *[r["families"].get(f) for f in fams],
-                        r["seeds"], r["rollouts"], r["quick"], r["scorecard"]])
+            w.writerow(
+                [
+                    plant,
+                    i,
+                    r["law"],
+                    r["overall"],
+                    *[r["families"].get(f) for f in fams],
+                    r["seeds"],
+                    r["rollouts"],
+                    r["quick"],
+                    r["scorecard"],
+                ]
+            )
     return buf.getvalue()
 
 
@@ -124,11 +155,9 @@ def _own_folder(out: Path, force: bool) -> None:
         if not out.is_dir():
             raise ConfigError(f"leaderboard --out {out}: exists and is not a folder")
         if not (out / MARKER).is_file() and any(out.iterdir()):
-            raise ConfigError(f"leaderboard --out {out}: a folder the leaderboard did not make; "
-                              f"choose another --out")
+            raise ConfigError(f"leaderboard --out {out}: a folder the leaderboard did not make; choose another --out")
         if (out / MARKER).is_file() and not force:
-            raise ConfigError(f"leaderboard --out {out}: holds an earlier leaderboard; "
-                              f"add --force to replace it")
+            raise ConfigError(f"leaderboard --out {out}: holds an earlier leaderboard; add --force to replace it")
     out.mkdir(parents=True, exist_ok=True)
     (out / MARKER).write_text("written by umsnn-mj leaderboard\n")
 
@@ -143,8 +172,10 @@ def leaderboard(folders=(), *, out=None, force: bool = False) -> list[Path]:
     folders = list(folders) or ["runs/robustness"]
     paths = find_scorecards(folders)
     if not paths:
-        raise ConfigError(f"leaderboard: no scorecard.json under {', '.join(map(str, folders))} "
-                          f"(umsnn-mj robustness PLANT writes one)")
+        raise ConfigError(
+            f"leaderboard: no scorecard.json under {', '.join(map(str, folders))} "
+            f"(umsnn-mj robustness PLANT writes one)"
+        )
     ranked = rank(collect(paths))
     out = Path(out) if out else Path("runs/leaderboard")
     _own_folder(out, force)

@@ -31,7 +31,8 @@ one key moves it and a sweep spec can grid over it. Three measurements:
 * :func:`mechanism`: the eta 2-cycle and the sampled loop's gain limit behind the blow-up;
 * :func:`steering_evidence`: whether the law steers q2 at all (see there).
 
-``python -m umsnn_mj.studies.lyapunov {zero,ablation,friction,lawfit,matched,departure,torque,candidates,robust,cart,steer,mechanism,figure} --out DIR``
+``python -m umsnn_mj.studies.lyapunov WHAT --out DIR``, WHAT one of zero, ablation, friction, lawfit,
+matched, departure, torque, candidates, robust, cart, steer, mechanism, figure,
 writes ``.npz``/``.json`` files to DIR and the figures from them (the commands and what they
 measured: docs/long_horizon.md). ``candidates`` and ``robust`` start every candidate from the
 printed law (:data:`PRINTED`: the default preset's two long-horizon switches off), as
@@ -59,6 +60,7 @@ TAU_LIMIT = 60.0  # N m, the long-horizon torque bound (the paper's Fig. 5 shows
 
 
 # --- eq 51 alone, compiled, many initial conditions at once --------------------------------
+
 
 @numba.njit(cache=True)
 def _accel(q1, dq1, ddq1, x, v, t, pp):
@@ -90,8 +92,7 @@ def _rk4(k0, k1, dt, X, V, drive, mid, pp):
             k3x = v + 0.5 * h * k2v
             k3v = _accel(mid[k, 0], mid[k, 1], mid[k, 2], x + 0.5 * h * k2x, v + 0.5 * h * k2v, tm, pp)
             k4x = v + h * k3v
-            k4v = _accel(drive[k + 1, 0], drive[k + 1, 1], drive[k + 1, 2], x + h * k3x, v + h * k3v,
-                         t + h, pp)
+            k4v = _accel(drive[k + 1, 0], drive[k + 1, 1], drive[k + 1, 2], x + h * k3x, v + h * k3v, t + h, pp)
             X[j] = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
             V[j] = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
 
@@ -107,9 +108,20 @@ class ZeroDynamics:
         self.drive = np.ascontiguousarray(np.column_stack(_q1d(t, cfg.q0[0], c)))
         h = np.diff(t)
         self.mid = np.ascontiguousarray(np.column_stack(_q1d(t[:-1] + 0.5 * h, cfg.q0[0], c)))
-        self.pp = np.array([p.m2 * p.lc2 * p.l1, p.I2 + p.m2 * p.lc2**2, p.m2 * p.lc2 * p.g_eff, p.fv2,
-                            p.c2, p.a2, p.dist_freq, float(c.friction_code), float(c.q2d_disturbance),
-                            float(c.q2d_friction_eps)])
+        self.pp = np.array(
+            [
+                p.m2 * p.lc2 * p.l1,
+                p.I2 + p.m2 * p.lc2**2,
+                p.m2 * p.lc2 * p.g_eff,
+                p.fv2,
+                p.c2,
+                p.a2,
+                p.dist_freq,
+                float(c.friction_code),
+                float(c.q2d_disturbance),
+                float(c.q2d_friction_eps),
+            ]
+        )
 
     def advance(self, k0: int, k1: int, X, V) -> None:
         _rk4(k0, k1, self.dt, X, V, self.drive, self.mid, self.pp)
@@ -133,9 +145,20 @@ def zero_dynamics_separation(cfg: RunConfig, eps, *, duration: float, dt: float,
     return np.array(ts), np.array(seps), np.array(base)
 
 
-def benettin_starts(cfg: RunConfig, starts, *, duration: float, dt: float, d0: float = 1e-8,
-                    renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
-                    block: float = 100.0, checkpoints=()) -> list[dict]:
+def benettin_starts(
+    cfg: RunConfig,
+    starts,
+    *,
+    duration: float,
+    dt: float,
+    d0: float = 1e-8,
+    renorm: float = 1.0,
+    n_dirs: int = 8,
+    seed: int = 0,
+    t_skip: float = 10.0,
+    block: float = 100.0,
+    checkpoints=(),
+) -> list[dict]:
     """:func:`lyapunov_benettin` from several starts (q2d(0), q2d_dot(0)) of eq 51 along the
     same drive (cfg's q1d), integrated together: every start gets ``n_dirs`` companions in the
     same random directions (from ``seed``). ``checkpoints``: times (s) at which the running
@@ -150,7 +173,7 @@ def benettin_starts(cfg: RunConfig, starts, *, duration: float, dt: float, d0: f
     V = np.empty(ns * w)
     for i, (x, v) in enumerate(starts):
         X[i * w], V[i * w] = x, v
-        X[i * w + 1:(i + 1) * w], V[i * w + 1:(i + 1) * w] = x + d0 * ux, v + d0 * uv
+        X[i * w + 1 : (i + 1) * w], V[i * w + 1 : (i + 1) * w] = x + d0 * ux, v + d0 * uv
     base = np.arange(ns) * w
     comp = (base[:, None] + 1 + np.arange(n_dirs)[None, :]).ravel()
     owner = np.repeat(base, n_dirs)
@@ -175,20 +198,45 @@ def benettin_starts(cfg: RunConfig, starts, *, duration: float, dt: float, d0: f
         Li = L[:, i, :]
         lam = Li.sum(axis=0) / T
         blocks = Li[: nb * per_block].mean(axis=1).reshape(nb, per_block).sum(axis=1) / block
-        run = {float(c): float(Li[tk <= c].mean(axis=1).sum() / ((tk <= c).sum() * renorm))
-               for c in checkpoints if (tk <= c).any()}
-        out.append({"lambda_per_direction": lam.tolist(), "lambda": float(lam.mean()),
-                    "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
-                    "n_blocks": int(nb), "block_s": block, "duration": duration, "dt": dt, "d0": d0,
-                    "renorm": renorm, "t_skip": t_skip, "lambda_at": run,
-                    "start": [float(starts[i, 0]), float(starts[i, 1])],
-                    "log_growth_per_s": (Li.mean(axis=1) / renorm).tolist(), "times": tk.tolist()})
+        run = {
+            float(c): float(Li[tk <= c].mean(axis=1).sum() / ((tk <= c).sum() * renorm))
+            for c in checkpoints
+            if (tk <= c).any()
+        }
+        out.append(
+            {
+                "lambda_per_direction": lam.tolist(),
+                "lambda": float(lam.mean()),
+                "stderr_blocks": float(blocks.std(ddof=1) / np.sqrt(nb)) if nb > 1 else None,
+                "n_blocks": int(nb),
+                "block_s": block,
+                "duration": duration,
+                "dt": dt,
+                "d0": d0,
+                "renorm": renorm,
+                "t_skip": t_skip,
+                "lambda_at": run,
+                "start": [float(starts[i, 0]), float(starts[i, 1])],
+                "log_growth_per_s": (Li.mean(axis=1) / renorm).tolist(),
+                "times": tk.tolist(),
+            }
+        )
     return out
 
 
-def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float = 1e-8,
-                      renorm: float = 1.0, n_dirs: int = 8, seed: int = 0, t_skip: float = 10.0,
-                      block: float = 100.0, q2d_dot0: float = 0.0) -> dict:
+def lyapunov_benettin(
+    cfg: RunConfig,
+    *,
+    duration: float,
+    dt: float,
+    d0: float = 1e-8,
+    renorm: float = 1.0,
+    n_dirs: int = 8,
+    seed: int = 0,
+    t_skip: float = 10.0,
+    block: float = 100.0,
+    q2d_dot0: float = 0.0,
+) -> dict:
     """Largest Lyapunov exponent of eq 51 along the reference by Benettin's method: ``n_dirs``
     companions at distance d0 (random directions in (q2, q2_dot), from ``seed``), each
     renormalised to d0 every ``renorm`` s; lambda = sum log(d/d0) / time after ``t_skip``.
@@ -198,8 +246,18 @@ def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float =
     The exponent is a property of one solution of eq 51, i.e. of its start and of the drive's
     start (reference.ramp): :func:`ablation` reports its spread over starts."""
     x = float(cfg.q0[1]) - cfg.reference.q2d0_offset
-    return benettin_starts(cfg, [(x, q2d_dot0)], duration=duration, dt=dt, d0=d0, renorm=renorm,
-                           n_dirs=n_dirs, seed=seed, t_skip=t_skip, block=block)[0]
+    return benettin_starts(
+        cfg,
+        [(x, q2d_dot0)],
+        duration=duration,
+        dt=dt,
+        d0=d0,
+        renorm=renorm,
+        n_dirs=n_dirs,
+        seed=seed,
+        t_skip=t_skip,
+        block=block,
+    )[0]
 
 
 # --- the ablation of eq 51 as a distribution over starts ---------------------------------------
@@ -211,12 +269,17 @@ def lyapunov_benettin(cfg: RunConfig, *, duration: float, dt: float, d0: float =
 ABLATION_VARIANTS = {
     "sgn (as printed)": [],
     "no friction": ["reference.q2d_friction=none"],
-    **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
-       for e in (1e-2, 1e-3, 1e-4, 2e-5, 1e-5, 1e-6)},
+    **{
+        f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
+        for e in (1e-2, 1e-3, 1e-4, 2e-5, 1e-5, 1e-6)
+    },
     "sgn, no disturbance": ["reference.q2d_disturbance=false"],
     "no friction, no disturbance": ["reference.q2d_friction=none", "reference.q2d_disturbance=false"],
-    "tanh 0.001, no disturbance": ["reference.q2d_friction=tanh", "reference.q2d_friction_eps=0.001",
-                                   "reference.q2d_disturbance=false"],
+    "tanh 0.001, no disturbance": [
+        "reference.q2d_friction=tanh",
+        "reference.q2d_friction_eps=0.001",
+        "reference.q2d_disturbance=false",
+    ],
 }
 # The starts: the drive's ramp (s) and (q2d(0), q2d_dot(0)); q1(0) = 0.09 rad (the default q0).
 ABLATION_RAMPS = (0.0, 3.0, 10.0)
@@ -241,9 +304,19 @@ def rk4_stable_eps(cfg: RunConfig, dt: float) -> float:
     return p.c2 * dt / (2.785 * (p.I2 + p.m2 * p.lc2**2))
 
 
-def ablation(*, duration: float = 1000.0, dt: float = 1e-3, n_dirs: int = 1, variants=None,
-             ramps=ABLATION_RAMPS, q2d0=ABLATION_Q2D0, q2ddot0=ABLATION_Q2DDOT0, checkpoints=None,
-             long_duration: float = 3600.0, long_dirs: int = 1) -> dict:
+def ablation(
+    *,
+    duration: float = 1000.0,
+    dt: float = 1e-3,
+    n_dirs: int = 1,
+    variants=None,
+    ramps=ABLATION_RAMPS,
+    q2d0=ABLATION_Q2D0,
+    q2ddot0=ABLATION_Q2DDOT0,
+    checkpoints=None,
+    long_duration: float = 3600.0,
+    long_dirs: int = 1,
+) -> dict:
     """The largest exponent of every eq 51 variant from every start (ramp x q2d(0) x q2d_dot(0)),
     ``n_dirs`` companions over ``duration``, and per variant its spread: median, quartiles, min,
     max, the fraction above :func:`positive_floor`. Convergence: each start's estimate at
@@ -259,17 +332,35 @@ def ablation(*, duration: float = 1000.0, dt: float = 1e-3, n_dirs: int = 1, var
     checkpoints = (half,) if checkpoints is None else checkpoints
     starts = [(x, v) for x in q2d0 for v in q2ddot0]
     positive = positive_floor(duration)
-    out = {"duration": duration, "dt": dt, "n_dirs": n_dirs, "ramps": list(ramps), "q2d0": list(q2d0),
-           "q2ddot0": list(q2ddot0), "positive": positive, "checkpoint": half, "long_dirs": long_dirs,
-           "variants": {}}
+    out = {
+        "duration": duration,
+        "dt": dt,
+        "n_dirs": n_dirs,
+        "ramps": list(ramps),
+        "q2d0": list(q2d0),
+        "q2ddot0": list(q2ddot0),
+        "positive": positive,
+        "checkpoint": half,
+        "long_dirs": long_dirs,
+        "variants": {},
+    }
     for name, ov in variants.items():
         rows = []
         for ramp in ramps:
             cfg = apply_overrides(get_preset("manipulator", "default"), [*ov, f"reference.ramp={ramp!r}"])
-            for (x, v), b in zip(starts, benettin_starts(cfg, starts, duration=duration, dt=dt,
-                                                          n_dirs=n_dirs, checkpoints=checkpoints)):
-                rows.append({"ramp": ramp, "q2d0": x, "q2ddot0": v, "lambda": b["lambda"],
-                             "stderr": b["stderr_blocks"], "lambda_half": b["lambda_at"].get(half)})
+            for (x, v), b in zip(
+                starts, benettin_starts(cfg, starts, duration=duration, dt=dt, n_dirs=n_dirs, checkpoints=checkpoints)
+            ):
+                rows.append(
+                    {
+                        "ramp": ramp,
+                        "q2d0": x,
+                        "q2ddot0": v,
+                        "lambda": b["lambda"],
+                        "stderr": b["stderr_blocks"],
+                        "lambda_half": b["lambda_at"].get(half),
+                    }
+                )
         lam = np.array([r["lambda"] for r in rows])
         conv = np.array([abs(r["lambda"] - r["lambda_half"]) for r in rows if r["lambda_half"] is not None])
 
@@ -280,25 +371,39 @@ def ablation(*, duration: float = 1000.0, dt: float = 1e-3, n_dirs: int = 1, var
         c = cfg.reference
         longs = {}
         for lab, ramp in (("default_start", 3.0), ("ramp0_start", 0.0)) if long_duration > 0 else ():
-            b = lyapunov_benettin(apply_overrides(cfg, [f"reference.ramp={ramp!r}"]), duration=long_duration,
-                                  dt=dt, n_dirs=long_dirs)
-            longs[lab] = {"lambda": b["lambda"], "stderr": b["stderr_blocks"], "duration": long_duration,
-                          "n_dirs": len(b["lambda_per_direction"]), "ramp": ramp}
+            b = lyapunov_benettin(
+                apply_overrides(cfg, [f"reference.ramp={ramp!r}"]), duration=long_duration, dt=dt, n_dirs=long_dirs
+            )
+            longs[lab] = {
+                "lambda": b["lambda"],
+                "stderr": b["stderr_blocks"],
+                "duration": long_duration,
+                "n_dirs": len(b["lambda_per_direction"]),
+                "ramp": ramp,
+            }
         out["variants"][name] = {
-            "overrides": ov, "rows": rows, "median": float(np.median(lam)),
-            "q25": float(np.quantile(lam, 0.25)), "q75": float(np.quantile(lam, 0.75)),
-            "min": float(lam.min()), "max": float(lam.max()), "frac_positive": float(np.mean(lam > positive)),
-            "n": int(lam.size), "median_abs_change_from_half": float(np.median(conv)) if conv.size else None,
+            "overrides": ov,
+            "rows": rows,
+            "median": float(np.median(lam)),
+            "q25": float(np.quantile(lam, 0.25)),
+            "q75": float(np.quantile(lam, 0.75)),
+            "min": float(lam.min()),
+            "max": float(lam.max()),
+            "frac_positive": float(np.mean(lam > positive)),
+            "n": int(lam.size),
+            "median_abs_change_from_half": float(np.median(conv)) if conv.size else None,
             "default_start_short": pick(3.0) if 3.0 in ramps and -0.09 in q2d0 else None,
             **longs,
             "rk4_unstable": bool(c.q2d_friction == "tanh" and c.q2d_friction_eps < rk4_stable_eps(cfg, dt)),
         }
         v = out["variants"][name]
-        print(f"{name}: median {v['median']:+.4f} IQR [{v['q25']:+.4f}, {v['q75']:+.4f}] "
-              f"range [{v['min']:+.4f}, {v['max']:+.4f}] frac>{positive:.4f} {v['frac_positive']:.2f} "
-              f"(n = {v['n']}; median |lambda(T) - lambda(T/2)| {v['median_abs_change_from_half']:.4f})"
-              + "".join(f"; {k} {d['lambda']:+.4f} +- {_fmt_se(d['stderr'])}" for k, d in longs.items()),
-              flush=True)
+        print(
+            f"{name}: median {v['median']:+.4f} IQR [{v['q25']:+.4f}, {v['q75']:+.4f}] "
+            f"range [{v['min']:+.4f}, {v['max']:+.4f}] frac>{positive:.4f} {v['frac_positive']:.2f} "
+            f"(n = {v['n']}; median |lambda(T) - lambda(T/2)| {v['median_abs_change_from_half']:.4f})"
+            + "".join(f"; {k} {d['lambda']:+.4f} +- {_fmt_se(d['stderr'])}" for k, d in longs.items()),
+            flush=True,
+        )
     return out
 
 
@@ -340,8 +445,9 @@ def zero_dynamics_along(t, q1, q1dot, q1ddot, x0: float, cfg: RunConfig) -> np.n
     return out
 
 
-def friction_law_vs_plant(*, duration: float = 60.0, times=(10.0, 20.0, 40.0, 60.0), laws=None,
-                          timestep: float = 1e-3) -> dict:
+def friction_law_vs_plant(
+    *, duration: float = 60.0, times=(10.0, 20.0, 40.0, 60.0), laws=None, timestep: float = 1e-3
+) -> dict:
     """Which friction law makes eq 51 follow MuJoCo's elbow: MuJoCo's arm with the shoulder on
     q1d (a stiff PD, no law) and tau_d2 at the elbow, and eq 51 driven by the q1 MuJoCo measured
     (:func:`zero_dynamics_along`) from the same start, per law; max |q2_51 - q2_MuJoCo| up to
@@ -350,9 +456,14 @@ def friction_law_vs_plant(*, duration: float = 60.0, times=(10.0, 20.0, 40.0, 60
     from umsnn_mj.crosscheck.friction import reference_motion_states
     from umsnn_mj.sim.presets import get_preset
 
-    laws = laws or {"sgn": ["reference.q2d_friction=sgn"], "no friction": ["reference.q2d_friction=none"],
-                    **{f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
-                       for e in (1e-3, 1e-4, 2e-5, 1e-5)}}
+    laws = laws or {
+        "sgn": ["reference.q2d_friction=sgn"],
+        "no friction": ["reference.q2d_friction=none"],
+        **{
+            f"tanh {e:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={e!r}"]
+            for e in (1e-3, 1e-4, 2e-5, 1e-5)
+        },
+    }
     t, q, qd = reference_motion_states(duration=duration, timestep=timestep)
     dt = float(t[1] - t[0])
     qdd1 = np.gradient(qd[:, 0], dt)
@@ -387,8 +498,10 @@ def steering_evidence(*, duration: float = 250.0, times=(10, 50, 100, 150, 200, 
     out: dict = {"duration": duration, "times": list(times)}
     for name, r in (("full", full), ("no_noncollocated", bare)):
         e = r.topics["/errors"]["q_tilde"]
-        out[name] = {"max_q2err_in_second_before": [win(a, e[:, 1]) for a in times],
-                     "rms_q1_after_10s": float(np.sqrt(np.mean(e[t > 10, 0] ** 2)))}
+        out[name] = {
+            "max_q2err_in_second_before": [win(a, e[:, 1]) for a in times],
+            "rms_q1_after_10s": float(np.sqrt(np.mean(e[t > 10, 0] ** 2))),
+        }
     dq = np.abs(full.topics["/state"]["q"][:, 1] - bare.topics["/state"]["q"][:, 1])
     out["max_abs_q2_full_minus_bare_up_to"] = [float(dq[t <= a].max()) for a in times]
     c = full.config.controller
@@ -407,7 +520,8 @@ def steering_evidence(*, duration: float = 250.0, times=(10, 50, 100, 150, 200, 
     out["eq51_along_measured_q1"] = {
         "abs_q2_mujoco_minus_eq51": [float(abs(q[i, 1] - q2_51[i])) for i in idx],
         "abs_q2_mujoco_minus_q2d": [float(abs(q[i, 1] - q2d[i])) for i in idx],
-        "abs_eq51_minus_q2d": [float(abs(q2_51[i] - q2d[i])) for i in idx]}
+        "abs_eq51_minus_q2d": [float(abs(q2_51[i] - q2d[i])) for i in idx],
+    }
     return out
 
 
@@ -438,9 +552,12 @@ def mechanism(*, dt: float, duration: float, times=(60, 150, 250, 300, 330)) -> 
         sl = (t > a - 1) & (t < a)
         if not sl.any():
             continue
-        res["per_second"][a] = {"max_abs_eta": float(np.abs(eta[sl]).max()), "A_pred": float(A[sl].max()),
-                                "sign_flips": int(np.sum(np.diff(np.sign(eta[sl])) != 0)),
-                                "steps": int(sl.sum())}
+        res["per_second"][a] = {
+            "max_abs_eta": float(np.abs(eta[sl]).max()),
+            "A_pred": float(A[sl].max()),
+            "sign_flips": int(np.sum(np.diff(np.sign(eta[sl])) != 0)),
+            "steps": int(sl.sum()),
+        }
     a1 = p.I1 + p.m1 * p.lc1**2 + p.m2 * p.l1**2
     a2 = p.m2 * p.lc2 * p.l1
     a3 = p.I2 + p.m2 * p.lc2**2
@@ -448,14 +565,18 @@ def mechanism(*, dt: float, duration: float, times=(60, 150, 250, 300, 330)) -> 
     xi_slope = c.n * c.eta_r * c.beta_m**2 / c.rho
     ratio = (c.K1 + xi_slope + np.abs(dn) * (np.abs(eta_used) + c.K2) / c.sign_eps) * dt / m_eff
     over, tover = np.nonzero(ratio > 2)[0], np.nonzero(np.abs(tau) > TAU_LIMIT)[0]
-    res.update(first_t_gain_ratio_over_2=float(t[over[0]]) if len(over) else None,
-               first_t_tau_over_60=float(t[tover[0]]) if len(tover) else None,
-               max_gain_ratio=float(ratio.max()), M_eff_range=[float(m_eff.min()), float(m_eff.max())],
-               xi_slope=xi_slope)
+    res.update(
+        first_t_gain_ratio_over_2=float(t[over[0]]) if len(over) else None,
+        first_t_tau_over_60=float(t[tover[0]]) if len(tover) else None,
+        max_gain_ratio=float(ratio.max()),
+        M_eff_range=[float(m_eff.min()), float(m_eff.max())],
+        xi_slope=xi_slope,
+    )
     return res
 
 
 # --- the closed loop, reduced to one row per second ----------------------------------------------
+
 
 def perturbed(cfg: RunConfig, eps: float, where: str = "reference") -> RunConfig:
     """The same run with q2(0) = q2d(0) + eps (x(0) = x_d(0) + eps for the cart).
@@ -502,25 +623,36 @@ def reduce_rollout(r, *, every: float = 1.0, settle: float = 10.0, tau_limit: fl
         eta_used = np.concatenate(([c.eta0], eta[:-1]))  # tau_n uses eta before the step's update
         sat = float(np.mean(np.abs(dn) * (np.abs(eta_used) + c.K2) > c.tau_n_max))
     out = {
-        "diverged": bool(r.diverged), "reason": r.reason, "t_diverged": r.t_diverged,
-        "t_end": float(t[-1]), "dt": dt,
+        "diverged": bool(r.diverged),
+        "reason": r.reason,
+        "t_diverged": r.t_diverged,
+        "t_end": float(t[-1]),
+        "dt": dt,
         "t_tau_over": float(t[over[0]]) if len(over) else None,
         "max_tau": float(np.abs(tau[finite]).max()),
         "max_tau_n": float(np.abs(tau_n[np.isfinite(tau_n)]).max()),
         "rms_q1": float(np.sqrt(np.mean(e[late, 0] ** 2))) if late.any() else None,
         "max_q1": float(np.abs(e[late, 0]).max()) if late.any() else None,
         "max_q2": float(np.abs(e[:, 1]).max()),
-        "eta_min": float(np.nanmin(eta)), "eta_max": float(np.nanmax(eta)),
+        "eta_min": float(np.nanmin(eta)),
+        "eta_max": float(np.nanmax(eta)),
         "max_delta_n": float(np.abs(dn).max()),
         "q2wrap_max": float(np.abs(wrapped).max()),
         "q2wrap_frac_over_0.1": float(np.mean(np.abs(wrapped) > 0.1)),
         "q2wrap_rms_late": float(np.sqrt(np.mean(wrapped[late] ** 2))) if late.any() else None,
         "sat_frac": sat,
     }
-    series = {"t": (np.arange(nb) + 1) * every, "q2err": blockmax(e[:, 1]), "q1err": blockmax(e[:, 0]),
-              "tau": blockmax(tau), "tau_n": blockmax(tau_n), "eta": blockmax(eta),
-              "delta_n": blockmax(dn), "q2": r.topics["/state"]["q"][m - 1: nb * m: m, 1],
-              "q2d": r.topics["/reference"]["q_d"][m - 1: nb * m: m, 1]}
+    series = {
+        "t": (np.arange(nb) + 1) * every,
+        "q2err": blockmax(e[:, 1]),
+        "q1err": blockmax(e[:, 0]),
+        "tau": blockmax(tau),
+        "tau_n": blockmax(tau_n),
+        "eta": blockmax(eta),
+        "delta_n": blockmax(dn),
+        "q2": r.topics["/state"]["q"][m - 1 : nb * m : m, 1],
+        "q2d": r.topics["/reference"]["q_d"][m - 1 : nb * m : m, 1],
+    }
     return {"summary": out, "series": series}
 
 
@@ -529,8 +661,11 @@ def run_case(case: dict) -> dict:
     from umsnn_mj.sim.presets import get_preset
     from umsnn_mj.sim.runner import simulate
 
-    cfg = perturbed(apply_overrides(get_preset(case["plant"], case["preset"]), case["overrides"]),
-                    case["eps"], case.get("where", "reference"))
+    cfg = perturbed(
+        apply_overrides(get_preset(case["plant"], case["preset"]), case["overrides"]),
+        case["eps"],
+        case.get("where", "reference"),
+    )
     t0 = time.perf_counter()
     r = simulate(cfg, keep=case.get("keep", True))  # an int n keeps every n-th step (thinned)
     red = reduce_rollout(r, every=case.get("every", 1.0), settle=case.get("settle", 10.0))
@@ -561,10 +696,14 @@ def run_cases(cases: list[dict], *, workers: int = 2, out: Path | None = None, t
                 if out is not None:
                     save_case(out / f"{tag}{cases[i]['name']}", res)
                 s = res["summary"]
-                print(f"{cases[i]['name']}: diverged={s['diverged']} t_end={s['t_end']:.1f} "
-                      f"t_tau>60={s['t_tau_over']} max|tau|={s['max_tau']:.3g} "
-                      f"rms_q1={'-' if s['rms_q1'] is None else format(s['rms_q1'], '.3g')} max|q2-q2d|={s['max_q2']:.3g} "
-                      f"wall={s['wall_s']:.0f}s", flush=True)
+                print(
+                    f"{cases[i]['name']}: diverged={s['diverged']} t_end={s['t_end']:.1f} "
+                    f"t_tau>60={s['t_tau_over']} max|tau|={s['max_tau']:.3g} "
+                    f"rms_q1={'-' if s['rms_q1'] is None else format(s['rms_q1'], '.3g')} "
+                    f"max|q2-q2d|={s['max_q2']:.3g} "
+                    f"wall={s['wall_s']:.0f}s",
+                    flush=True,
+                )
     return results
 
 
@@ -598,10 +737,30 @@ def _eps_name(e: float) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m umsnn_mj.studies.lyapunov", description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("zero", "ablation", "friction", "lawfit", "matched", "departure", "torque",
-                                       "candidates", "robust", "cart", "steer", "mechanism", "figure"))
-    ap.add_argument("--candidate", default="tau_n_max40+wrap", choices=sorted(CANDIDATES),
-                    help="for 'robust': a CANDIDATES name (default: the default preset's)")
+    ap.add_argument(
+        "what",
+        choices=(
+            "zero",
+            "ablation",
+            "friction",
+            "lawfit",
+            "matched",
+            "departure",
+            "torque",
+            "candidates",
+            "robust",
+            "cart",
+            "steer",
+            "mechanism",
+            "figure",
+        ),
+    )
+    ap.add_argument(
+        "--candidate",
+        default="tau_n_max40+wrap",
+        choices=sorted(CANDIDATES),
+        help="for 'robust': a CANDIDATES name (default: the default preset's)",
+    )
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--workers", type=int, default=2)
@@ -616,29 +775,33 @@ def main(argv=None) -> int:
         for dt in (1e-3, 5e-4):
             cfg = get_preset("manipulator", "default")
             t, sep, base = zero_dynamics_separation(cfg, EPS_DEPARTURE, duration=dur, dt=dt)
-            np.savez_compressed(a.out / f"zero_sep_dt{dt:g}.npz", t=t, sep=sep, eps=np.array(EPS_DEPARTURE),
-                                q2d=base)
+            np.savez_compressed(a.out / f"zero_sep_dt{dt:g}.npz", t=t, sep=sep, eps=np.array(EPS_DEPARTURE), q2d=base)
             b = lyapunov_benettin(cfg, duration=dur, dt=dt)
             res[f"{dt:g}"] = {k: v for k, v in b.items() if k not in ("log_growth_per_s", "times")}
-            np.savez_compressed(a.out / f"benettin_dt{dt:g}.npz", t=np.array(b["times"]),
-                                g=np.array(b["log_growth_per_s"]))
-            print(f"dt={dt:g}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s "
-                  f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
-                  flush=True)
+            np.savez_compressed(
+                a.out / f"benettin_dt{dt:g}.npz", t=np.array(b["times"]), g=np.array(b["log_growth_per_s"])
+            )
+            print(
+                f"dt={dt:g}: lambda = {b['lambda']:.4f} +- {b['stderr_blocks']:.4f} 1/s "
+                f"(directions {min(b['lambda_per_direction']):.4f}..{max(b['lambda_per_direction']):.4f})",
+                flush=True,
+            )
         (a.out / "benettin.json").write_text(json.dumps(res, indent=1))
         # sensitivity of the estimate (1 ms, the default start only): d0, renormalisation interval,
         # the terms of eq 51 (their spread over starts: the "ablation" command), and a neutral
         # linear case (q1d constant, no friction) that shows the estimator's floor
         base = get_preset("manipulator", "default")
         variants = {
-            "d0=1e-6": (base, dict(d0=1e-6)), "renorm=10 s": (base, dict(renorm=10.0)),
+            "d0=1e-6": (base, dict(d0=1e-6)),
+            "renorm=10 s": (base, dict(renorm=10.0)),
             "d0=1e-10, renorm=0.1 s": (base, dict(d0=1e-10, renorm=0.1)),
             "no friction in eq 51": (apply_overrides(base, ["reference.q2d_friction=false"]), {}),
             "no disturbance in eq 51": (apply_overrides(base, ["reference.q2d_disturbance=false"]), {}),
-            "neither": (apply_overrides(base, ["reference.q2d_friction=false",
-                                               "reference.q2d_disturbance=false"]), {}),
-            "neutral: q1d constant, c2 = 0": (apply_overrides(base, ["reference.amplitude=0", "reference.ramp=0",
-                                                                      "params.c2=0", "q0=0,-0.09"]), {}),
+            "neither": (apply_overrides(base, ["reference.q2d_friction=false", "reference.q2d_disturbance=false"]), {}),
+            "neutral: q1d constant, c2 = 0": (
+                apply_overrides(base, ["reference.amplitude=0", "reference.ramp=0", "params.c2=0", "q0=0,-0.09"]),
+                {},
+            ),
         }
         var = {}
         for name, (cfg, kw) in variants.items():
@@ -658,60 +821,117 @@ def main(argv=None) -> int:
         (a.out / "passive_friction.json").write_text(json.dumps(r, indent=1))
         for k in ("reversal", "sticking", "reference"):
             d = r[k]
-            print(f"{k}: rms(f + c2 sgn v) = {d['rms_sgn']:.2e}, best tanh eps = {d['eps_best']:.2g} rad/s "
-                  f"(rms {d['rms_tanh_best']:.2e}), slope in |f| < c2/2 as eps: {d['eps_slope_median']:.2g} rad/s",
-                  flush=True)
+            print(
+                f"{k}: rms(f + c2 sgn v) = {d['rms_sgn']:.2e}, best tanh eps = {d['eps_best']:.2g} rad/s "
+                f"(rms {d['rms_tanh_best']:.2e}), slope in |f| < c2/2 as eps: {d['eps_slope_median']:.2g} rad/s",
+                flush=True,
+            )
         return 0
     if a.what == "lawfit":  # eq 51 per friction law against MuJoCo's elbow along q1d
         res = {}
         for dt in (1e-3, 2.5e-4):
             r = res[f"{dt:g}"] = friction_law_vs_plant(duration=a.duration or 60.0, timestep=dt)
             for name, e in r["laws"].items():
-                print(f"dt {dt:g}, {name}: max |q2_51 - q2_MuJoCo| "
-                      + ", ".join(f"{v:.2e} (<= {k} s)" for k, v in e.items()), flush=True)
+                print(
+                    f"dt {dt:g}, {name}: max |q2_51 - q2_MuJoCo| "
+                    + ", ".join(f"{v:.2e} (<= {k} s)" for k, v in e.items()),
+                    flush=True,
+                )
         (a.out / "friction_law_vs_plant.json").write_text(json.dumps(res, indent=1))
         return 0
     if a.what == "matched":  # the hour with q2d's friction sgn (as printed) and tanh of the fitted width
         dur = a.duration or 3600.0
         eps_f = matched_friction_eps(a.out)
-        laws = {"sgn": ["reference.q2d_friction=sgn"],
-                f"tanh{eps_f:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={eps_f!r}"]}
-        cases = [dict(name=f"matched_{law}_{lab}", plant="manipulator", preset="default",
-                      overrides=[f"sim.duration={dur}", *ov, *a.overrides], eps=e, where=where, keep=100)
-                 for law, ov in laws.items() for lab, e, where in MATCHED_STARTS]
+        laws = {
+            "sgn": ["reference.q2d_friction=sgn"],
+            f"tanh{eps_f:g}": ["reference.q2d_friction=tanh", f"reference.q2d_friction_eps={eps_f!r}"],
+        }
+        cases = [
+            dict(
+                name=f"matched_{law}_{lab}",
+                plant="manipulator",
+                preset="default",
+                overrides=[f"sim.duration={dur}", *ov, *a.overrides],
+                eps=e,
+                where=where,
+                keep=100,
+            )
+            for law, ov in laws.items()
+            for lab, e, where in MATCHED_STARTS
+        ]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "departure":  # |q2 - q2d| for eps 1e-9..1e-3, two time steps, both placements
         dur = a.duration or 600.0
-        cases = [dict(name=f"departure_dt{dt:g}_eps{_eps_name(e)}", plant="manipulator", preset="default",
-                      overrides=[f"sim.duration={dur}", f"sim.timestep={dt}", *a.overrides], eps=e)
-                 for dt in (1e-3, 5e-4) for e in (0.0, *EPS_DEPARTURE)]
-        cases += [dict(name=f"departure_plant_dt{dt:g}_eps{_eps_name(e)}", plant="manipulator",
-                       preset="default", overrides=[f"sim.duration={dur}", f"sim.timestep={dt}", *a.overrides],
-                       eps=e, where="plant")
-                  for dt in (1e-3, 5e-4) for e in EPS_DEPARTURE]
+        cases = [
+            dict(
+                name=f"departure_dt{dt:g}_eps{_eps_name(e)}",
+                plant="manipulator",
+                preset="default",
+                overrides=[f"sim.duration={dur}", f"sim.timestep={dt}", *a.overrides],
+                eps=e,
+            )
+            for dt in (1e-3, 5e-4)
+            for e in (0.0, *EPS_DEPARTURE)
+        ]
+        cases += [
+            dict(
+                name=f"departure_plant_dt{dt:g}_eps{_eps_name(e)}",
+                plant="manipulator",
+                preset="default",
+                overrides=[f"sim.duration={dur}", f"sim.timestep={dt}", *a.overrides],
+                eps=e,
+                where="plant",
+            )
+            for dt in (1e-3, 5e-4)
+            for e in EPS_DEPARTURE
+        ]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "torque":  # first |tau| > 60 per preset's printed law, 9 signed perturbations
         dur = a.duration or 3600.0
-        cases = [dict(name=f"torque_{pre}_eps{_eps_name(e)}", plant="manipulator", preset=pre,
-                      overrides=[f"sim.duration={dur}", *PRINTED, *a.overrides], eps=e)
-                 for pre in ("default", "theorem1") for e in EPS_SIGNED]
+        cases = [
+            dict(
+                name=f"torque_{pre}_eps{_eps_name(e)}",
+                plant="manipulator",
+                preset=pre,
+                overrides=[f"sim.duration={dur}", *PRINTED, *a.overrides],
+                eps=e,
+            )
+            for pre in ("default", "theorem1")
+            for e in EPS_SIGNED
+        ]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "candidates":
         dur = a.duration or 3600.0
-        cases = [dict(name=f"cand_{name}_eps{_eps_name(e)}", plant="manipulator", preset="default",
-                      overrides=[f"sim.duration={dur}", *PRINTED, *ov, *a.overrides], eps=e)
-                 for name, ov in CANDIDATES.items() for e in EPS_SIGNED]
+        cases = [
+            dict(
+                name=f"cand_{name}_eps{_eps_name(e)}",
+                plant="manipulator",
+                preset="default",
+                overrides=[f"sim.duration={dur}", *PRINTED, *ov, *a.overrides],
+                eps=e,
+            )
+            for name, ov in CANDIDATES.items()
+            for e in EPS_SIGNED
+        ]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "robust":  # one candidate beyond the nine perturbations of the comparison
         dur = a.duration or 3600.0
         ov = [f"sim.duration={dur}", *PRINTED, *CANDIDATES[a.candidate], *a.overrides]
-        cases = [dict(name=f"robust_{a.candidate}_{lab}", plant="manipulator", preset="default",
-                      overrides=ov + extra, eps=e, where=where)
-                 for lab, extra, e, where in ROBUST]
+        cases = [
+            dict(
+                name=f"robust_{a.candidate}_{lab}",
+                plant="manipulator",
+                preset="default",
+                overrides=ov + extra,
+                eps=e,
+                where=where,
+            )
+            for lab, extra, e, where in ROBUST
+        ]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     if a.what == "mechanism":
@@ -726,10 +946,19 @@ def main(argv=None) -> int:
         return 0
     if a.what == "cart":  # 10 cycles of the default reference (6.6 s each)
         dur = a.duration or 66.0
-        cases = [dict(name=f"cart_{where}_eps{_eps_name(e)}", plant="vibro-cart", preset="default",
-                      overrides=[f"sim.duration={dur}", *a.overrides], eps=e, where=where, every=0.1,
-                      settle=1.0)
-                 for e, where in ((0.0, "reference"), (1e-4, "plant"))]
+        cases = [
+            dict(
+                name=f"cart_{where}_eps{_eps_name(e)}",
+                plant="vibro-cart",
+                preset="default",
+                overrides=[f"sim.duration={dur}", *a.overrides],
+                eps=e,
+                where=where,
+                every=0.1,
+                settle=1.0,
+            )
+            for e, where in ((0.0, "reference"), (1e-4, "plant"))
+        ]
         run_cases(cases, workers=a.workers, out=a.out)
         return 0
     from umsnn_mj.studies.lyapunov_figures import make_figures, write_tables
@@ -741,8 +970,13 @@ def main(argv=None) -> int:
 
 # The starts of the "matched" hour runs (label, eps, where): on q2d, the plant 1e-5 either side
 # (the same q2d(t)), and the reference 1e-3 either side (another q2d(t) each).
-MATCHED_STARTS = [("eps0", 0.0, "reference"), ("plant_p1e-5", 1e-5, "plant"), ("plant_m1e-5", -1e-5, "plant"),
-                  ("ref_p1e-3", 1e-3, "reference"), ("ref_m1e-3", -1e-3, "reference")]
+MATCHED_STARTS = [
+    ("eps0", 0.0, "reference"),
+    ("plant_p1e-5", 1e-5, "plant"),
+    ("plant_m1e-5", -1e-5, "plant"),
+    ("ref_p1e-3", 1e-3, "reference"),
+    ("ref_m1e-3", -1e-3, "reference"),
+]
 
 
 def matched_friction_eps(out: Path) -> float:
@@ -783,10 +1017,14 @@ CANDIDATES = {  # the printed law itself is the "torque" command's default prese
 # Beyond the comparison's perturbations: the plant started off (the same q2d for every eps),
 # larger offsets, the finer time step, and model error in MuJoCo only (label, overrides, eps, where).
 ROBUST = [
-    ("plant_p1e-5", [], 1e-5, "plant"), ("plant_m1e-5", [], -1e-5, "plant"),
-    ("plant_p1e-3", [], 1e-3, "plant"), ("plant_m1e-3", [], -1e-3, "plant"),
-    ("ref_p1e-2", [], 1e-2, "reference"), ("ref_m1e-2", [], -1e-2, "reference"),
-    ("ref_p1e-1", [], 1e-1, "reference"), ("ref_m1e-1", [], -1e-1, "reference"),
+    ("plant_p1e-5", [], 1e-5, "plant"),
+    ("plant_m1e-5", [], -1e-5, "plant"),
+    ("plant_p1e-3", [], 1e-3, "plant"),
+    ("plant_m1e-3", [], -1e-3, "plant"),
+    ("ref_p1e-2", [], 1e-2, "reference"),
+    ("ref_m1e-2", [], -1e-2, "reference"),
+    ("ref_p1e-1", [], 1e-1, "reference"),
+    ("ref_m1e-1", [], -1e-1, "reference"),
     ("dt5e-4", ["sim.timestep=5e-4"], 0.0, "reference"),
     ("lc2_p1pct", ["model_error_pct.lc2=1"], 0.0, "reference"),
     ("lc2_m1pct", ["model_error_pct.lc2=-1"], 0.0, "reference"),

@@ -65,12 +65,21 @@ def _departure(out: Path, files: list) -> None:
             for d in ref:
                 s, e = d["series"], d["case"]["eps"]
                 c = "k" if e == 0 else colour[e]
-                ax.semilogy(s["t"], s["q2err"], color=c, lw=1.6 if e == 0 else 0.8, zorder=3 if e else 4,
-                            label=f"eps = {e:.0e}" if e else "eps = 0")
+                ax.semilogy(
+                    s["t"],
+                    s["q2err"],
+                    color=c,
+                    lw=1.6 if e == 0 else 0.8,
+                    zorder=3 if e else 4,
+                    label=f"eps = {e:.0e}" if e else "eps = 0",
+                )
                 if d["summary"]["diverged"]:
                     ax.plot(s["t"][-1], s["q2err"][-1], "x", color=c, ms=8)
-            ax.set_title(f"dt = {dt} s. solid: closed loop, |q2 - q2d| max per s (x: diverged)\n"
-                         "dotted: eq 51 alone, |q2d(eps) - q2d(0)|", fontsize=10)
+            ax.set_title(
+                f"dt = {dt} s. solid: closed loop, |q2 - q2d| max per s (x: diverged)\n"
+                "dotted: eq 51 alone, |q2d(eps) - q2d(0)|",
+                fontsize=10,
+            )
             ax.set_xlim(0, 620)
             ax.set_ylabel("rad")
             ax.legend(fontsize=7, ncol=2)
@@ -81,14 +90,16 @@ def _departure(out: Path, files: list) -> None:
                     e = d["case"]["eps"]
                     n = min(len(base["series"]["q2"]), len(d["series"]["q2"]))
                     sep = np.abs(d["series"]["q2"][:n] - base["series"]["q2"][:n])
-                    ax.semilogy(d["series"]["t"][:n], np.maximum(sep, 1e-16), color=colour[e], lw=0.8,
-                                label=f"eps = {e:.0e}")
+                    ax.semilogy(
+                        d["series"]["t"][:n], np.maximum(sep, 1e-16), color=colour[e], lw=0.8, label=f"eps = {e:.0e}"
+                    )
             lf = out / "benettin.json"
             if lf.exists():
                 lam = json.loads(lf.read_text())[f"{float(dt):g}"]["lambda"]
                 tt = np.array([20.0, 300.0])
-                ax.semilogy(tt, 1e-8 * np.exp(lam * (tt - 20)), "r--", lw=1.5,
-                            label=f"slope {lam:.3f}/s (Benettin, 1 h)")
+                ax.semilogy(
+                    tt, 1e-8 * np.exp(lam * (tt - 20)), "r--", lw=1.5, label=f"slope {lam:.3f}/s (Benettin, 1 h)"
+                )
             ax.set_title("closed loop, plant started eps off: |q2(eps) - q2(0)| (sampled each s)")
             ax.set_xlim(0, 620)
             ax.set_xlabel("t (s)")
@@ -109,7 +120,7 @@ def _lyapunov(out: Path, files: list) -> None:
             nb = len(g) // 100
             blocks = g[: nb * 100].reshape(nb, 100).mean(axis=1)
             lab = Path(f).stem.replace("benettin_", "")
-            ax.step(t[: nb * 100: 100] + 100, blocks, where="pre", label=f"{lab}: per 100 s")
+            ax.step(t[: nb * 100 : 100] + 100, blocks, where="pre", label=f"{lab}: per 100 s")
             ax.plot(t, np.cumsum(g) / np.arange(1, len(g) + 1), lw=2, label=f"{lab}: running mean")
         ax.axhline(0, color="k", lw=0.5)
         ax.set_xlabel("t (s)")
@@ -142,7 +153,7 @@ def _torque(out: Path, files: list) -> None:
 def _cand_name(d: dict) -> str:
     """Candidate of a case: cand_<name>_eps..., and the printed law's default-preset runs."""
     n = d["case"]["name"]
-    return "printed" if n.startswith("torque_default") else n[len("cand_"):].split("_eps")[0]
+    return "printed" if n.startswith("torque_default") else n[len("cand_") :].split("_eps")[0]
 
 
 def _candidate_cases(out: Path) -> tuple[list[dict], list[str]]:
@@ -160,8 +171,10 @@ def _candidates(out: Path, files: list) -> None:
     path = out / "candidates.png"
     ncol = 3
     nrow = (len(names) + ncol - 1) // ncol
-    with _figure(path, nrow, ncol, figsize=(5 * ncol, 3.4 * nrow), sharex=True, sharey=True,
-                 squeeze=False) as (fig, axes):
+    with _figure(path, nrow, ncol, figsize=(5 * ncol, 3.4 * nrow), sharex=True, sharey=True, squeeze=False) as (
+        fig,
+        axes,
+    ):
         for i, nm in enumerate(names):
             ax = axes[i // ncol, i % ncol]
             for d in cs:
@@ -246,8 +259,9 @@ def _matched(out: Path, files: list) -> None:
                 axes[1].plot(s["t"], s["q2d"], ls, lw=1.0, label=f"q2d, {name}")
                 axes[1].plot(s["t"], s["q2"], ls, lw=0.6, alpha=0.6, label=f"q2, {name}")
         axes[0].set_ylabel("wrapped abs(q2 - q2d) (rad)")
-        axes[0].set_title("default arm, 1 h: q2d's friction sgn (solid) and tanh of the fitted width (dashed)",
-                          fontsize=9)
+        axes[0].set_title(
+            "default arm, 1 h: q2d's friction sgn (solid) and tanh of the fitted width (dashed)", fontsize=9
+        )
         axes[0].legend(fontsize=7, ncol=2)
         axes[1].set_ylabel("rad")
         axes[1].set_xlabel("t (s)")
@@ -291,13 +305,18 @@ def departure_tables(out: Path) -> str:
         return fit_growth(t[keep], d[keep], t_lo=FIT_START, d_hi=d_hi)
 
     for dt in ("0.001", "0.0005"):
-        for kind, pat in (("|q2 - q2d|, reference started eps below the plant", f"departure_dt{dt}_eps*.json"),
-                          ("|q2 - q2d|, plant started eps above q2d(0)", f"departure_plant_dt{dt}_eps*.json")):
+        for kind, pat in (
+            ("|q2 - q2d|, reference started eps below the plant", f"departure_dt{dt}_eps*.json"),
+            ("|q2 - q2d|, plant started eps above q2d(0)", f"departure_plant_dt{dt}_eps*.json"),
+        ):
             cs = _cases(out, pat)
             if not cs:
                 continue
-            lines += [f"\n**dt = {dt} s: {kind}** (max over the second ending at t; end = how the run ended)\n",
-                      head, sep]
+            lines += [
+                f"\n**dt = {dt} s: {kind}** (max over the second ending at t; end = how the run ended)\n",
+                head,
+                sep,
+            ]
             for d in cs:
                 q = d["series"]["q2err"]
                 cells = [_fmt(q[t - 1]) if t <= len(q) else "-" for t in DEPARTURE_TIMES]
@@ -305,8 +324,9 @@ def departure_tables(out: Path) -> str:
                 end = f"diverged {s['t_end']:.1f} s" if s["diverged"] else f"ran {s['t_end']:.0f} s"
                 lines.append(f"| {d['case']['eps']:.0e} | " + " | ".join(cells) + f" | {end} |")
         for d in _cases(out, f"departure_dt{dt}_eps*.json"):
-            fits.setdefault(("closed loop max abs(q2 - q2d) per s (d_hi 1 rad)", dt), {})[d["case"]["eps"]] = \
-                fit(d["series"]["t"], d["series"]["q2err"], 1.0)
+            fits.setdefault(("closed loop max abs(q2 - q2d) per s (d_hi 1 rad)", dt), {})[d["case"]["eps"]] = fit(
+                d["series"]["t"], d["series"]["q2err"], 1.0
+            )
         base = next((d for d in _cases(out, f"departure_dt{dt}_eps*.json") if d["case"]["eps"] == 0), None)
         cs = _cases(out, f"departure_plant_dt{dt}_eps*.json")
         if base is not None and cs:
@@ -317,12 +337,17 @@ def departure_tables(out: Path) -> str:
                 tt = d["series"]["t"][:n]
                 cells = [_fmt(sp[t - 1]) if t <= n else "-" for t in DEPARTURE_TIMES]
                 lines.append(f"| {d['case']['eps']:.0e} | " + " | ".join(cells) + f" | {tt[-1]:.0f} s |")
-                fits.setdefault(("closed-loop separation abs(q2(eps) - q2(0))", dt), {})[d["case"]["eps"]] = \
-                    fit(tt, sp, 1e-2)
+                fits.setdefault(("closed-loop separation abs(q2(eps) - q2(0))", dt), {})[d["case"]["eps"]] = fit(
+                    tt, sp, 1e-2
+                )
         z = out / f"zero_sep_dt{float(dt):g}.npz"
         if z.exists():
             zz = np.load(z)
-            lines += [f"\n**dt = {dt} s: eq 51 alone, |q2d(eps) - q2d(0)|** (at t)\n", head.replace(" end |", " 3600 s |"), sep]
+            lines += [
+                f"\n**dt = {dt} s: eq 51 alone, |q2d(eps) - q2d(0)|** (at t)\n",
+                head.replace(" end |", " 3600 s |"),
+                sep,
+            ]
             for j, e in enumerate(zz["eps"]):
                 tt, sp = zz["t"], zz["sep"][:, j]
                 cells = [_fmt(sp[int(t)]) for t in DEPARTURE_TIMES]
@@ -330,27 +355,36 @@ def departure_tables(out: Path) -> str:
                 fits.setdefault(("eq 51 alone abs(q2d(eps) - q2d(0))", dt), {})[float(e)] = fit(tt, sp, 1e-2)
     if fits:
         eps_cols = sorted({e for v in fits.values() for e in v})
-        lines += [f"\n**Growth-rate fits**: least-squares slope of log d against t (1/s) +- its standard error, "
-                  f"over t in [{FIT_START:g}, {FIT_END:g}] s, stopped at the first d >= d_hi "
-                  "(1e-2 rad for separations, 1 rad for abs(q2 - q2d)); '-' = fewer than 10 samples\n",
-                  "| series | dt (s) | " + " | ".join(f"{e:.0e}" for e in eps_cols) + " |",
-                  "|---|---|" + "---|" * len(eps_cols)]
+        lines += [
+            f"\n**Growth-rate fits**: least-squares slope of log d against t (1/s) +- its standard error, "
+            f"over t in [{FIT_START:g}, {FIT_END:g}] s, stopped at the first d >= d_hi "
+            "(1e-2 rad for separations, 1 rad for abs(q2 - q2d)); '-' = fewer than 10 samples\n",
+            "| series | dt (s) | " + " | ".join(f"{e:.0e}" for e in eps_cols) + " |",
+            "|---|---|" + "---|" * len(eps_cols),
+        ]
         for (kind, dt), v in fits.items():
             cells = [(f"{v[e][0]:.4f} +- {v[e][1]:.4f}" if v.get(e) else "-") for e in eps_cols]
             lines.append(f"| {kind} | {dt} | " + " | ".join(cells) + " |")
         for kind in ("eq 51 alone abs(q2d(eps) - q2d(0))", "closed-loop separation abs(q2(eps) - q2(0))"):
             sl = [f[0] for (k, dt), v in fits.items() if k == kind for e, f in v.items() if f and 0 < e <= 1e-5]
             if len(sl) > 1:
-                lines.append(f"\n{kind}, eps <= 1e-5, both dt ({len(sl)} fits): mean {np.mean(sl):.4f}, "
-                             f"sd {np.std(sl, ddof=1):.4f}, range {min(sl):.4f}-{max(sl):.4f} 1/s")
+                lines.append(
+                    f"\n{kind}, eps <= 1e-5, both dt ({len(sl)} fits): mean {np.mean(sl):.4f}, "
+                    f"sd {np.std(sl, ddof=1):.4f}, range {min(sl):.4f}-{max(sl):.4f} 1/s"
+                )
     lf = out / "benettin.json"
     if lf.exists():
         b = json.loads(lf.read_text())
-        lines += ["\n**Benettin (eq 51 alone, d0 = 1e-8, renormalised each second, 8 directions, 3600 s)**\n",
-                  "| dt (s) | lambda (1/s) | s.e. over 100-s blocks | per-direction range |", "|---|---|---|---|"]
+        lines += [
+            "\n**Benettin (eq 51 alone, d0 = 1e-8, renormalised each second, 8 directions, 3600 s)**\n",
+            "| dt (s) | lambda (1/s) | s.e. over 100-s blocks | per-direction range |",
+            "|---|---|---|---|",
+        ]
         for k, v in b.items():
-            lines.append(f"| {k} | {v['lambda']:.4f} | {v['stderr_blocks']:.4f} | "
-                         f"{min(v['lambda_per_direction']):.4f}-{max(v['lambda_per_direction']):.4f} |")
+            lines.append(
+                f"| {k} | {v['lambda']:.4f} | {v['stderr_blocks']:.4f} | "
+                f"{min(v['lambda_per_direction']):.4f}-{max(v['lambda_per_direction']):.4f} |"
+            )
     return "\n".join(lines)
 
 
@@ -358,18 +392,24 @@ def torque_table(out: Path) -> str:
     cs = _cases(out, "torque_*.json")
     if not cs:
         return ""
-    lines = ["| preset | eps (rad) | first t with abs(tau) > 60 N m (s) | diverged at (s) | max abs(tau) (N m) |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "| preset | eps (rad) | first t with abs(tau) > 60 N m (s) | diverged at (s) | max abs(tau) (N m) |",
+        "|---|---|---|---|---|",
+    ]
     for pre in sorted({d["case"]["preset"] for d in cs}):
         rows = [d for d in cs if d["case"]["preset"] == pre]
         for d in rows:
             s = d["summary"]
-            lines.append(f"| {pre} | {d['case']['eps']:.0e} | {_fmt(s['t_tau_over'], '.2f')} | "
-                         f"{_fmt(s['t_end'], '.2f') if s['diverged'] else 'no (3600 s)'} | {s['max_tau']:.3g} |")
+            lines.append(
+                f"| {pre} | {d['case']['eps']:.0e} | {_fmt(s['t_tau_over'], '.2f')} | "
+                f"{_fmt(s['t_end'], '.2f') if s['diverged'] else 'no (3600 s)'} | {s['max_tau']:.3g} |"
+            )
         ts = [d["summary"]["t_tau_over"] for d in rows if d["summary"]["t_tau_over"] is not None]
         if ts:
-            lines.append(f"| {pre} | all {len(rows)} | min {min(ts):.1f}, median {np.median(ts):.1f}, "
-                         f"max {max(ts):.1f} ({len(ts)} of {len(rows)} exceed) | | |")
+            lines.append(
+                f"| {pre} | all {len(rows)} | min {min(ts):.1f}, median {np.median(ts):.1f}, "
+                f"max {max(ts):.1f} ({len(ts)} of {len(rows)} exceed) | | |"
+            )
     return "\n".join(lines)
 
 
@@ -377,24 +417,31 @@ def candidate_table(out: Path) -> str:
     cs, names = _candidate_cases(out)
     if not cs:
         return ""
-    lines = ["| candidate | eps (rad) | diverged (t) | max abs(tau) | t first abs(tau) > 60 | RMS q1 err t > 10 s | "
-             "max abs(q2 - q2d) (unwrapped) | wrapped, RMS t > 10 s | eta range | saturated steps |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| candidate | eps (rad) | diverged (t) | max abs(tau) | t first abs(tau) > 60 | RMS q1 err t > 10 s | "
+        "max abs(q2 - q2d) (unwrapped) | wrapped, RMS t > 10 s | eta range | saturated steps |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     summary = []
     for nm in names:
-        rows = sorted((d for d in cs if _cand_name(d) == nm),
-                      key=lambda d: d["case"]["eps"])
+        rows = sorted((d for d in cs if _cand_name(d) == nm), key=lambda d: d["case"]["eps"])
         ok = 0
         for d in rows:
             s = d["summary"]
-            passed = (not s["diverged"] and s["t_end"] >= 3599.0 and s["max_tau"] <= 60.0
-                      and s["rms_q1"] is not None and s["rms_q1"] <= 1e-3)
+            passed = (
+                not s["diverged"]
+                and s["t_end"] >= 3599.0
+                and s["max_tau"] <= 60.0
+                and s["rms_q1"] is not None
+                and s["rms_q1"] <= 1e-3
+            )
             ok += passed
             lines.append(
-                f"| {nm} | {d['case']['eps']:.0e} | {('%.1f s' % s['t_end']) if s['diverged'] else 'no'} | "
+                f"| {nm} | {d['case']['eps']:.0e} | {_fmt(s['t_end'], '.1f') + ' s' if s['diverged'] else 'no'} | "
                 f"{s['max_tau']:.3g} | {_fmt(s['t_tau_over'], '.1f')} | {_fmt(s['rms_q1'], '.2e')} | "
                 f"{s['max_q2']:.3g} | {_fmt(s.get('q2wrap_rms_late'), '.3g')} | "
-                f"[{s['eta_min']:.3g}, {s['eta_max']:.3g}] | {_fmt(s.get('sat_frac'), '.2e')} |")
+                f"[{s['eta_min']:.3g}, {s['eta_max']:.3g}] | {_fmt(s.get('sat_frac'), '.2e')} |"
+            )
         summary.append(f"| {nm} | {ok} of {len(rows)} |")
     lines += ["", "| candidate | meets all targets (3600 s, abs(tau) <= 60, RMS q1 <= 1e-3) |", "|---|---|", *summary]
     return "\n".join(lines)
@@ -402,14 +449,28 @@ def candidate_table(out: Path) -> str:
 
 def write_tables(out: Path) -> Path:
     out = Path(out)
-    parts = ["## Departure and growth rate\n", departure_tables(out), "\n## First |tau| > 60 N m\n",
-             torque_table(out), "\n## Candidates\n", candidate_table(out),
-             "\n## Robustness of chosen candidates\n", robust_table(out),
-             "\n## q2 over the hour\n", hour_q2_table(out), "\n", plant_separation_table(out),
-             "\n## The exponent of eq 51 over variants and starts\n", ablation_table(out),
-             "\n## The passive joint's friction in MuJoCo\n", friction_tables(out),
-             "\n## The hour with q2d's friction sgn and tanh of the fitted width\n", matched_table(out),
-             "\n## Cart\n", cart_table(out)]
+    parts = [
+        "## Departure and growth rate\n",
+        departure_tables(out),
+        "\n## First |tau| > 60 N m\n",
+        torque_table(out),
+        "\n## Candidates\n",
+        candidate_table(out),
+        "\n## Robustness of chosen candidates\n",
+        robust_table(out),
+        "\n## q2 over the hour\n",
+        hour_q2_table(out),
+        "\n",
+        plant_separation_table(out),
+        "\n## The exponent of eq 51 over variants and starts\n",
+        ablation_table(out),
+        "\n## The passive joint's friction in MuJoCo\n",
+        friction_tables(out),
+        "\n## The hour with q2d's friction sgn and tanh of the fitted width\n",
+        matched_table(out),
+        "\n## Cart\n",
+        cart_table(out),
+    ]
     path = out / "TABLES.md"
     path.write_text("\n".join(parts) + "\n")
     return path
@@ -422,9 +483,12 @@ def cart_table(out: Path) -> str:
     if not cs:
         return ""
     times = (1.0, 2.2, 4.9, 7.6, 10.3, 15.7, 21.1, 26.5, 29.2)
-    lines = ["| run | " + " | ".join(f"{t:g} s" for t in times) +
-             " | log-log slope (R^2) | exp rate 1/s (R^2) | travel x(end) - x(0) | x_d travel |",
-             "|---|" + "---|" * (len(times) + 4)]
+    lines = [
+        "| run | "
+        + " | ".join(f"{t:g} s" for t in times)
+        + " | log-log slope (R^2) | exp rate 1/s (R^2) | travel x(end) - x(0) | x_d travel |",
+        "|---|" + "---|" * (len(times) + 4),
+    ]
     base = next((d for d in cs if d["case"]["eps"] == 0), None)
     for d in cs:
         s = d["series"]
@@ -439,8 +503,10 @@ def cart_table(out: Path) -> str:
         travel = float(s["q2"][-1] - s["q2"][0])
         travel_d = float(s["q2d"][-1] - s["q2d"][0])
         name = f"{d['case'].get('where', 'reference')} eps = {d['case']['eps']:g} m"
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {p1[0]:.2f} ({r1:.2f}) | {p2[0]:.3f} ({r2:.2f}) | "
-                     f"{100 * travel:.2f} cm | {100 * travel_d:.2f} cm |")
+        lines.append(
+            f"| {name} | " + " | ".join(cells) + f" | {p1[0]:.2f} ({r1:.2f}) | {p2[0]:.3f} ({r2:.2f}) | "
+            f"{100 * travel:.2f} cm | {100 * travel_d:.2f} cm |"
+        )
     if base is not None:
         for d in cs:
             if d is base:
@@ -448,8 +514,11 @@ def cart_table(out: Path) -> str:
             n = min(len(d["series"]["q2"]), len(base["series"]["q2"]))
             sep = d["series"]["q2"][:n] - base["series"]["q2"][:n]
             idx = [min(n - 1, int(round(tt / 0.1)) - 1) for tt in times]
-            lines.append(f"\nSeparation x(eps) - x(0) of the plant (eps = {d['case']['eps']:g} m at t = 0): "
-                         + ", ".join(f"{times[i]:g} s: {sep[j]:.3g}" for i, j in enumerate(idx)) + " m")
+            lines.append(
+                f"\nSeparation x(eps) - x(0) of the plant (eps = {d['case']['eps']:g} m at t = 0): "
+                + ", ".join(f"{times[i]:g} s: {sep[j]:.3g}" for i, j in enumerate(idx))
+                + " m"
+            )
     return "\n".join(lines)
 
 
@@ -457,16 +526,20 @@ def robust_table(out: Path) -> str:
     cs = sorted((load_case(f) for f in glob.glob(str(out / "robust_*.json"))), key=lambda d: d["case"]["name"])
     if not cs:
         return ""
-    lines = ["| run | diverged (t) | max abs(tau) | t first abs(tau) > 60 | RMS q1 err t > 10 s | "
-             "max abs(q2 - q2d) unwrapped | wrapped, RMS t > 10 s | eta range | saturated steps | meets targets |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| run | diverged (t) | max abs(tau) | t first abs(tau) > 60 | RMS q1 err t > 10 s | "
+        "max abs(q2 - q2d) unwrapped | wrapped, RMS t > 10 s | eta range | saturated steps | meets targets |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for d in cs:
         s = d["summary"]
-        ok = (not s["diverged"] and s["t_end"] >= 3599.0 and s["max_tau"] <= 60.0 and s["rms_q1"] <= 1e-3)
-        lines.append(f"| {d['case']['name'][len('robust_'):]} | {('%.1f s' % s['t_end']) if s['diverged'] else 'no'} | "
-                     f"{s['max_tau']:.3g} | {_fmt(s['t_tau_over'], '.1f')} | {_fmt(s['rms_q1'], '.2e')} | "
-                     f"{s['max_q2']:.3g} | {_fmt(s.get('q2wrap_rms_late'), '.3g')} | [{s['eta_min']:.3g}, {s['eta_max']:.3g}] | "
-                     f"{_fmt(s.get('sat_frac'), '.2f')} | {'yes' if ok else 'no'} |")
+        ok = not s["diverged"] and s["t_end"] >= 3599.0 and s["max_tau"] <= 60.0 and s["rms_q1"] <= 1e-3
+        lines.append(
+            f"| {d['case']['name'][len('robust_') :]} | {_fmt(s['t_end'], '.1f') + ' s' if s['diverged'] else 'no'} | "
+            f"{s['max_tau']:.3g} | {_fmt(s['t_tau_over'], '.1f')} | {_fmt(s['rms_q1'], '.2e')} | "
+            f"{s['max_q2']:.3g} | {_fmt(s.get('q2wrap_rms_late'), '.3g')} | [{s['eta_min']:.3g}, {s['eta_max']:.3g}] | "
+            f"{_fmt(s.get('sat_frac'), '.2f')} | {'yes' if ok else 'no'} |"
+        )
     return "\n".join(lines)
 
 
@@ -482,9 +555,12 @@ def plant_separation_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
     if not base_f.exists() or not rows:
         return ""
     b = load_case(base_f)["series"]
-    lines = [f"candidate {cand}; |q2(eps) - q2(0)| (rad) at t, plant started eps off (same q2d(t))\n",
-             "| eps | " + " | ".join(f"{t} s" for t in HOUR_TIMES) + " | turns apart at 3600 s | wrapped at 3600 s | "
-             "slope of log sep, t > 1000 s (1/s) |", "|---|" + "---|" * (len(HOUR_TIMES) + 3)]
+    lines = [
+        f"candidate {cand}; |q2(eps) - q2(0)| (rad) at t, plant started eps off (same q2d(t))\n",
+        "| eps | " + " | ".join(f"{t} s" for t in HOUR_TIMES) + " | turns apart at 3600 s | wrapped at 3600 s | "
+        "slope of log sep, t > 1000 s (1/s) |",
+        "|---|" + "---|" * (len(HOUR_TIMES) + 3),
+    ]
     for f in rows:
         d = load_case(f)
         s = d["series"]
@@ -494,8 +570,11 @@ def plant_separation_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
         slope = np.polyfit(t[m], np.log(sep[m]), 1)[0] if m.sum() > 10 else float("nan")
         turns = (s["q2"][-1] - b["q2"][-1]) / (2 * np.pi)
         wrapped = abs(np.angle(np.exp(1j * (s["q2"][-1] - b["q2"][-1]))))
-        lines.append(f"| {d['case']['eps']:.0e} | " + " | ".join(_fmt(sep[t_ - 1]) for t_ in HOUR_TIMES)
-                     + f" | {turns:.2f} | {wrapped:.2g} | {slope:.4f} |")
+        lines.append(
+            f"| {d['case']['eps']:.0e} | "
+            + " | ".join(_fmt(sep[t_ - 1]) for t_ in HOUR_TIMES)
+            + f" | {turns:.2f} | {wrapped:.2g} | {slope:.4f} |"
+        )
     return "\n".join(lines)
 
 
@@ -507,17 +586,22 @@ def hour_q2_table(out: Path, cand: str = "tau_n_max40+wrap") -> str:
     if b is None:
         return ""
     b = b["series"]
-    lines = [f"candidate {cand}; the reference started eps below the plant\n",
-             "| eps | max_t abs(q2(eps) - q2(0)) plant | max_t abs(q2d(eps) - q2d(0)) reference | q2(3600) | q2d(3600) | "
-             "wrapped abs(q2 - q2d), t > 2600 s: median | max | fraction < 0.01 rad |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"candidate {cand}; the reference started eps below the plant\n",
+        "| eps | max_t abs(q2(eps) - q2(0)) plant | max_t abs(q2d(eps) - q2d(0)) reference | q2(3600) | q2d(3600) | "
+        "wrapped abs(q2 - q2d), t > 2600 s: median | max | fraction < 0.01 rad |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for d in cs:
         s = d["series"]
         w = np.abs(np.angle(np.exp(1j * (s["q2"] - s["q2d"]))))
         # the hour's last 1000 s; a run shorter than that, its last 28 %
         late = s["t"] > (2600.0 if s["t"][-1] > 2600.0 else 0.72 * s["t"][-1])
-        lines.append(f"| {d['case']['eps']:.0e} | {np.abs(s['q2'] - b['q2']).max():.3g} | "
-                     f"{np.abs(s['q2d'] - b['q2d']).max():.3g} | {s['q2'][-1]:.1f} | {s['q2d'][-1]:.1f} | "
-                     f"{np.median(w[late]):.2g} | {w[late].max():.2g} | {np.mean(w[late] < 0.01):.2f} |")
+        lines.append(
+            f"| {d['case']['eps']:.0e} | {np.abs(s['q2'] - b['q2']).max():.3g} | "
+            f"{np.abs(s['q2d'] - b['q2d']).max():.3g} | {s['q2'][-1]:.1f} | {s['q2d'][-1]:.1f} | "
+            f"{np.median(w[late]):.2g} | {w[late].max():.2g} | {np.mean(w[late] < 0.01):.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -529,11 +613,14 @@ def matched_table(out: Path) -> str:
     cs = sorted((load_case(f) for f in glob.glob(str(out / "matched_*.json"))), key=lambda d: d["case"]["name"])
     if not cs:
         return ""
-    lines = ["default preset, 1 h; q2d's Coulomb term per reference.q2d_friction (tanh: the width fitted "
-             "to the force reading of MuJoCo's elbow along the reference, `friction` command)\n",
-             "| run | first t, abs(q2 - q2d) > 0.05 rad | > 1 rad | " + " | ".join(f"{t} s" for t in HOUR_TIMES)
-             + " | wrapped, t > 2600 s: median | fraction < 0.01 rad | wrapped < 0.01 rad from |",
-             "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 3)]
+    lines = [
+        "default preset, 1 h; q2d's Coulomb term per reference.q2d_friction (tanh: the width fitted "
+        "to the force reading of MuJoCo's elbow along the reference, `friction` command)\n",
+        "| run | first t, abs(q2 - q2d) > 0.05 rad | > 1 rad | "
+        + " | ".join(f"{t} s" for t in HOUR_TIMES)
+        + " | wrapped, t > 2600 s: median | fraction < 0.01 rad | wrapped < 0.01 rad from |",
+        "|---|---|---|" + "---|" * (len(HOUR_TIMES) + 3),
+    ]
 
     def first(t, x, lim):
         i = np.nonzero(x > lim)[0]
@@ -546,9 +633,14 @@ def matched_table(out: Path) -> str:
         late = t > (2600.0 if t[-1] > 2600.0 else 0.72 * t[-1])
         cells = [_fmt(e[np.searchsorted(t, t_)]) if t_ <= t[-1] else "-" for t_ in HOUR_TIMES]
         over = np.nonzero(w >= 0.01)[0]
-        settled = "never" if len(over) and over[-1] == len(w) - 1 else (f"{t[over[-1] + 1]:.0f} s" if len(over) else "start")
-        lines.append(f"| {d['case']['name'].removeprefix('matched_')} | {first(t, e, 0.05)} | {first(t, e, 1.0)} | "
-                     + " | ".join(cells) + f" | {np.median(w[late]):.2g} | {np.mean(w[late] < 0.01):.2f} | {settled} |")
+        settled = (
+            "never" if len(over) and over[-1] == len(w) - 1 else (f"{t[over[-1] + 1]:.0f} s" if len(over) else "start")
+        )
+        lines.append(
+            f"| {d['case']['name'].removeprefix('matched_')} | {first(t, e, 0.05)} | {first(t, e, 1.0)} | "
+            + " | ".join(cells)
+            + f" | {np.median(w[late]):.2g} | {np.mean(w[late] < 0.01):.2f} | {settled} |"
+        )
     by = {d["case"]["name"]: d["series"] for d in cs}
     pairs = [(n, n.replace("matched_sgn_", "matched_tanh", 1)) for n in by if n.startswith("matched_sgn_")]
     for a, _ in pairs:
@@ -559,9 +651,11 @@ def matched_table(out: Path) -> str:
         dq2d = np.abs(by[a]["q2d"][:n] - by[b]["q2d"][:n])
         dq2 = np.abs(by[a]["q2"][:n] - by[b]["q2"][:n])
         t = by[a]["t"][:n]
-        lines.append(f"\n{a.removeprefix('matched_sgn_')}: sgn against tanh, max abs(q2d_sgn - q2d_tanh) "
-                     f"{dq2d[t <= 100].max():.2g} rad up to 100 s, {dq2d.max():.3g} over the hour; "
-                     f"the plants' q2: {dq2[t <= 100].max():.2g} / {dq2.max():.3g} rad")
+        lines.append(
+            f"\n{a.removeprefix('matched_sgn_')}: sgn against tanh, max abs(q2d_sgn - q2d_tanh) "
+            f"{dq2d[t <= 100].max():.2g} rad up to 100 s, {dq2d.max():.3g} over the hour; "
+            f"the plants' q2: {dq2[t <= 100].max():.2g} / {dq2.max():.3g} rad"
+        )
     return "\n".join(lines)
 
 
@@ -574,25 +668,32 @@ def friction_tables(out: Path) -> str:
         r = json.loads(f.read_text())
         grid = np.array([float(e) for e in r["reference"]["rms_tanh"]])
         show = [grid[np.argmin(np.abs(np.log(grid / e)))] for e in (1e-3, 1e-4, 2e-5, 1e-5, 1e-6)]
-        lines += [f"MuJoCo's elbow friction (frictionloss c2 = {r['c2']:g} N m, timestep {r['timestep']:g} s, "
-                  f"{r['duration']:g} s per motion): RMS of f - (-c2 law(v)) in N m over every step\n",
-                  "| motion | sgn | none | " + " | ".join(f"tanh {e:.2g}" for e in show)
-                  + " | best tanh eps (rad/s) | max abs(v) with abs(f) < c2/2 (rad/s) | c2 abs(v)/abs(f) there, median |",
-                  "|---|---|---|" + "---|" * (len(show) + 3)]
+        lines += [
+            f"MuJoCo's elbow friction (frictionloss c2 = {r['c2']:g} N m, timestep {r['timestep']:g} s, "
+            f"{r['duration']:g} s per motion): RMS of f - (-c2 law(v)) in N m over every step\n",
+            "| motion | sgn | none | "
+            + " | ".join(f"tanh {e:.2g}" for e in show)
+            + " | best tanh eps (rad/s) | max abs(v) with abs(f) < c2/2 (rad/s) | c2 abs(v)/abs(f) there, median |",
+            "|---|---|---|" + "---|" * (len(show) + 3),
+        ]
         for k in ("reversal", "sticking", "reference"):
             d = r[k]
             rt = {float(e): v for e, v in d["rms_tanh"].items()}
-            lines.append(f"| {k}: {r.get('motions', {}).get(k, '')} | {d['rms_sgn']:.2e} | {d['rms_none']:.2e} | "
-                         + " | ".join(f"{rt[e]:.2e}" for e in show)
-                         + f" | {d['eps_best']:.2g} | {_fmt(d['band_max_abs_v'])} | {_fmt(d['eps_slope_median'])} |")
+            lines.append(
+                f"| {k}: {r.get('motions', {}).get(k, '')} | {d['rms_sgn']:.2e} | {d['rms_none']:.2e} | "
+                + " | ".join(f"{rt[e]:.2e}" for e in show)
+                + f" | {d['eps_best']:.2g} | {_fmt(d['band_max_abs_v'])} | {_fmt(d['eps_slope_median'])} |"
+            )
     f = out / "friction_law_vs_plant.json"
     if f.exists():
         res = json.loads(f.read_text())
         for dt, r in res.items():
-            lines += [f"\neq 51 driven by MuJoCo's measured q1 against MuJoCo's q2 (shoulder on q1d, tau_d2, "
-                      f"no law), timestep {dt} s: max abs(q2_51 - q2_MuJoCo) (rad) up to t\n",
-                      "| q2d friction | " + " | ".join(f"{a:g} s" for a in r["times"]) + " |",
-                      "|---|" + "---|" * len(r["times"])]
+            lines += [
+                f"\neq 51 driven by MuJoCo's measured q1 against MuJoCo's q2 (shoulder on q1d, tau_d2, "
+                f"no law), timestep {dt} s: max abs(q2_51 - q2_MuJoCo) (rad) up to t\n",
+                "| q2d friction | " + " | ".join(f"{a:g} s" for a in r["times"]) + " |",
+                "|---|" + "---|" * len(r["times"]),
+            ]
             for name, e in r["laws"].items():
                 lines.append(f"| {name} | " + " | ".join(f"{v:.2e}" for v in e.values()) + " |")
     return "\n".join(lines)

@@ -36,8 +36,18 @@ import numpy as np
 from umsnn_mj.control import rbf
 from umsnn_mj.control.adaptive import ControllerConfig
 
-Z_NAMES = ("q1_tilde", "q2_tilde", "q1dot_tilde", "q2dot_tilde", "q1d", "q2d", "q1d_dot",
-           "q2d_dot", "q1d_ddot", "q2d_ddot")  # eq (22) order
+Z_NAMES = (
+    "q1_tilde",
+    "q2_tilde",
+    "q1dot_tilde",
+    "q2dot_tilde",
+    "q1d",
+    "q2d",
+    "q1d_dot",
+    "q2d_dot",
+    "q1d_ddot",
+    "q2d_ddot",
+)  # eq (22) order
 
 
 def z_array(topics: dict) -> np.ndarray:
@@ -66,14 +76,14 @@ def basis_matrix(z: np.ndarray, c: ControllerConfig) -> np.ndarray:
     s = rbf.scaled(z, np.asarray(c.rbf_offset), np.asarray(c.rbf_scale))
     out = np.empty((len(z), c.n_nodes))
     for a in range(0, len(z), 8192):  # in blocks: (block, k, 10) stays small
-        d = s[a:a + 8192, None, :] - centres[None, :, :]
-        out[a:a + 8192] = np.exp(-np.sum(d * d, axis=2) / (2.0 * c.rbf_width ** 2))
+        d = s[a : a + 8192, None, :] - centres[None, :, :]
+        out[a : a + 8192] = np.exp(-np.sum(d * d, axis=2) / (2.0 * c.rbf_width**2))
     return out
 
 
 def rel_error(chi: np.ndarray, chi_hat: np.ndarray) -> float:
     """RMS(chi - chi_hat) / RMS(chi): the run metric nn_rel_error."""
-    return float(np.sqrt(np.sum((chi - chi_hat) ** 2) / np.sum(chi ** 2)))
+    return float(np.sqrt(np.sum((chi - chi_hat) ** 2) / np.sum(chi**2)))
 
 
 def least_squares(phi: np.ndarray, chi: np.ndarray, *, W_N: float | None = None) -> dict:
@@ -142,17 +152,24 @@ def alignment(phi, chi, chi_hat, dW, *, Upsilon: float, delta_n, beta: float) ->
     ok = (nu > 0) & (ng > 0)
     cos = np.sum(dW[ok] * g[ok], axis=1) / (nu[ok] * ng[ok])
     G, D = g.sum(axis=0), dW.sum(axis=0)
-    out = {"cos_mean": float(cos.mean()) if ok.any() else None,
-           "cos_positive_share": float(np.mean(cos > 0)) if ok.any() else None,
-           "cos_integrated": float(G @ D / (np.linalg.norm(G) * np.linalg.norm(D)))
-           if np.linalg.norm(G) > 0 and np.linalg.norm(D) > 0 else None,
-           "corr_delta_n_chi": float(np.corrcoef(delta_n, chi)[0, 1])}
+    out = {
+        "cos_mean": float(cos.mean()) if ok.any() else None,
+        "cos_positive_share": float(np.mean(cos > 0)) if ok.any() else None,
+        "cos_integrated": float(G @ D / (np.linalg.norm(G) * np.linalg.norm(D)))
+        if np.linalg.norm(G) > 0 and np.linalg.norm(D) > 0
+        else None,
+        "corr_delta_n_chi": float(np.corrcoef(delta_n, chi)[0, 1]),
+    }
     if beta > 0:
         W_eq = (phi * delta_n[:, None]).sum(axis=0) / (beta * np.abs(delta_n).sum())
         h = phi @ W_eq
         s = float(h @ chi / (h @ h)) if h @ h > 0 else 0.0
-        out.update(W_eq_ratio=rel_error(chi, h), W_eq_best_scale=s,
-                   W_eq_scaled_ratio=rel_error(chi, s * h), W_eq_norm2=float(W_eq @ W_eq))
+        out.update(
+            W_eq_ratio=rel_error(chi, h),
+            W_eq_best_scale=s,
+            W_eq_scaled_ratio=rel_error(chi, s * h),
+            W_eq_norm2=float(W_eq @ W_eq),
+        )
     return out
 
 
@@ -164,7 +181,7 @@ def nonnegative_floor(chi: np.ndarray) -> float:
     W_i = 0, W_i_dot = Upsilon delta_n phi_i > 0; the leakage and the projection scale W_hat
     and the rescale keeps signs), so chi_hat = W_hat^T phi >= 0, whatever Upsilon, W_N, beta
     and the layout (phi > 0)."""
-    return float(np.sqrt(np.sum(np.minimum(chi, 0.0) ** 2) / np.sum(chi ** 2)))
+    return float(np.sqrt(np.sum(np.minimum(chi, 0.0) ** 2) / np.sum(chi**2)))
 
 
 def sign_check(jobs) -> list[dict]:
@@ -178,17 +195,26 @@ def sign_check(jobs) -> list[dict]:
         T = r.topics
         dn, chi, hat = T["/errors"]["delta"][:, 1], T["/nn"]["chi"], T["/nn"]["chi_hat"]
         c = job.config.controller
-        rows.append({"variant": job.variant, "Upsilon": c.Upsilon, "W_N": c.W_N, "beta": c.beta,
-                     "theorem": c.theorem, "projection": c.projection,
-                     "nn_rel_error": r.metrics["nn_rel_error"], "diverged": r.diverged,
-                     "delta_n_nonnegative_share": float(np.mean(dn >= 0)),
-                     "chi_hat_min": float(hat.min()), "chi_hat_max": float(hat.max()),
-                     "floor": nonnegative_floor(chi)})
+        rows.append(
+            {
+                "variant": job.variant,
+                "Upsilon": c.Upsilon,
+                "W_N": c.W_N,
+                "beta": c.beta,
+                "theorem": c.theorem,
+                "projection": c.projection,
+                "nn_rel_error": r.metrics["nn_rel_error"],
+                "diverged": r.diverged,
+                "delta_n_nonnegative_share": float(np.mean(dn >= 0)),
+                "chi_hat_min": float(hat.min()),
+                "chi_hat_max": float(hat.max()),
+                "floor": nonnegative_floor(chi),
+            }
+        )
     return rows
 
 
-def gradient_law(phi: np.ndarray, chi: np.ndarray, *, gain: float, dt: float,
-                 W_N: float | None = None) -> np.ndarray:
+def gradient_law(phi: np.ndarray, chi: np.ndarray, *, gain: float, dt: float, W_N: float | None = None) -> np.ndarray:
     """chi_hat along the trajectory under W_hat_dot = gain phi (chi - chi_hat) (Euler at dt,
     rescaled onto tr(W^T W) <= W_N if given), from W_hat(0) = 0: what learning chi would look
     like. Needs the true chi: a diagnosis only."""
@@ -202,8 +228,9 @@ def gradient_law(phi: np.ndarray, chi: np.ndarray, *, gain: float, dt: float,
     return out
 
 
-def analyse(cfg, *, ls_balls=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5), gradient_slow: float = 1e-3,
-            keep_series: bool = False) -> dict:
+def analyse(
+    cfg, *, ls_balls=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5), gradient_slow: float = 1e-3, keep_series: bool = False
+) -> dict:
     """One run of ``cfg`` (full-rate arrays) and every measurement above, as plain numbers.
 
     The gradient law runs at gamma = 0.5 / (dt max |phi|^2) (a normalised, stable step: with
@@ -236,53 +263,79 @@ def analyse(cfg, *, ls_balls=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5), gradient_slow: f
     n = min(len(t), len(off.t))
     eta = T["/adaptation"]["eta"]
     small = np.nonzero(np.abs(eta) < 1e-2)[0]
-    out = {"config": {"Upsilon": c.Upsilon, "W_N": c.W_N, "beta": c.beta, "theorem": c.theorem,
-                      "n_nodes": c.n_nodes, "rbf_layout": c.rbf_layout, "rbf_width": c.rbf_width,
-                      "rbf_span": c.rbf_span, "scaled": c.rbf_scale != (1.0,) * 10,
-                      "duration": cfg.sim.duration},
-           "metrics": {k: r.metrics.get(k) for k in ("nn_rel_error", "max_q1", "rms_q1", "max_q2",
-                                                     "tau_min", "tau_max", "diverged")},
-           "chi_rms": float(np.sqrt(np.mean(chi ** 2))),
-           "chi_hat_rms": float(np.sqrt(np.mean(chi_hat ** 2))),
-           "replay_max_abs_diff": float(np.max(np.abs(replayed - chi_hat))),
-           "w_norm_last": float(np.linalg.norm(W[-1])),  # before the last step
-           "ratio_of_W_hat_t_over_the_run": along,
-           "without_nn": {"max_abs_dq": float(np.max(np.abs(T["/state"]["q"][:n]
-                                                            - off.topics["/state"]["q"][:n]))),
-                          "max_abs_dtau": float(np.max(np.abs(T["/control"]["tau"][:n]
-                                                              - off.topics["/control"]["tau"][:n]))),
-                          "diverged": off.diverged},
-           "t_eta_below_1e-2": float(t[small[0]]) if len(small) else None,
-           "delta_n_nonnegative_share": float(np.mean(dn >= 0)),
-           "chi_hat_min": float(chi_hat.min()), "W_hat_min": float(W.min()),
-           "ratio_floor_nonnegative": nonnegative_floor(chi),
-           "eta_abs_max_after_10s": float(np.max(np.abs(T["/adaptation"]["eta"][t >= 10.0])))
-           if t[-1] >= 10.0 else None,
-           "ls_ratio": ls["ratio"], "ls_w_norm2": ls["w_norm2"], "ls_ratio_in_ball": balls,
-           "gradient_law": {"gain": gain, "ratio": rel_error(chi, grad_hat),
-                            "ratio_second_half": rel_error(chi[half], grad_hat[half]),
-                            "slow_gain": gain * gradient_slow, "slow_ratio": rel_error(chi, slow_hat),
-                            "slow_ratio_second_half": rel_error(chi[half], slow_hat[half])},
-           "alignment": alignment(phi, chi, chi_hat, dW, Upsilon=c.Upsilon, delta_n=dn, beta=c.beta)}
+    out = {
+        "config": {
+            "Upsilon": c.Upsilon,
+            "W_N": c.W_N,
+            "beta": c.beta,
+            "theorem": c.theorem,
+            "n_nodes": c.n_nodes,
+            "rbf_layout": c.rbf_layout,
+            "rbf_width": c.rbf_width,
+            "rbf_span": c.rbf_span,
+            "scaled": c.rbf_scale != (1.0,) * 10,
+            "duration": cfg.sim.duration,
+        },
+        "metrics": {
+            k: r.metrics.get(k)
+            for k in ("nn_rel_error", "max_q1", "rms_q1", "max_q2", "tau_min", "tau_max", "diverged")
+        },
+        "chi_rms": float(np.sqrt(np.mean(chi**2))),
+        "chi_hat_rms": float(np.sqrt(np.mean(chi_hat**2))),
+        "replay_max_abs_diff": float(np.max(np.abs(replayed - chi_hat))),
+        "w_norm_last": float(np.linalg.norm(W[-1])),  # before the last step
+        "ratio_of_W_hat_t_over_the_run": along,
+        "without_nn": {
+            "max_abs_dq": float(np.max(np.abs(T["/state"]["q"][:n] - off.topics["/state"]["q"][:n]))),
+            "max_abs_dtau": float(np.max(np.abs(T["/control"]["tau"][:n] - off.topics["/control"]["tau"][:n]))),
+            "diverged": off.diverged,
+        },
+        "t_eta_below_1e-2": float(t[small[0]]) if len(small) else None,
+        "delta_n_nonnegative_share": float(np.mean(dn >= 0)),
+        "chi_hat_min": float(chi_hat.min()),
+        "W_hat_min": float(W.min()),
+        "ratio_floor_nonnegative": nonnegative_floor(chi),
+        "eta_abs_max_after_10s": float(np.max(np.abs(T["/adaptation"]["eta"][t >= 10.0]))) if t[-1] >= 10.0 else None,
+        "ls_ratio": ls["ratio"],
+        "ls_w_norm2": ls["w_norm2"],
+        "ls_ratio_in_ball": balls,
+        "gradient_law": {
+            "gain": gain,
+            "ratio": rel_error(chi, grad_hat),
+            "ratio_second_half": rel_error(chi[half], grad_hat[half]),
+            "slow_gain": gain * gradient_slow,
+            "slow_ratio": rel_error(chi, slow_hat),
+            "slow_ratio_second_half": rel_error(chi[half], slow_hat[half]),
+        },
+        "alignment": alignment(phi, chi, chi_hat, dW, Upsilon=c.Upsilon, delta_n=dn, beta=c.beta),
+    }
     if keep_series:
-        out["series"] = {"t": t, "chi": chi, "chi_hat": chi_hat, "chi_ls": phi @ ls["W"],
-                         "chi_grad": grad_hat, "delta_n": dn}
+        out["series"] = {
+            "t": t,
+            "chi": chi,
+            "chi_hat": chi_hat,
+            "chi_ls": phi @ ls["W"],
+            "chi_grad": grad_hat,
+            "delta_n": dn,
+        }
     return out
 
 
 def claim_text(res: dict) -> str:
     """One line for the report's NN row from :func:`analyse`'s result."""
     m = res["metrics"]
-    return (f"no: RMS(chi - chi_hat)/RMS(chi) = {m['nn_rel_error']:.3g}; delta_n >= 0 at "
-            f"{100 * res['delta_n_nonnegative_share']:.4g} % of steps, so eq 40e keeps chi_hat >= 0 "
-            f"and the ratio >= {res['ratio_floor_nonnegative']:.2f}; the best fixed W on the same "
-            f"basis (least squares) reaches {res['ls_ratio']:.2g}")
+    return (
+        f"no: RMS(chi - chi_hat)/RMS(chi) = {m['nn_rel_error']:.3g}; delta_n >= 0 at "
+        f"{100 * res['delta_n_nonnegative_share']:.4g} % of steps, so eq 40e keeps chi_hat >= 0 "
+        f"and the ratio >= {res['ratio_floor_nonnegative']:.2f}; the best fixed W on the same "
+        f"basis (least squares) reaches {res['ls_ratio']:.2g}"
+    )
 
 
 # --- figures -----------------------------------------------------------------------------------
 
-def plot_grid(out_dir: str | Path, path: str | Path, *, metric: str = "nn_rel_error",
-              target: float = 0.3) -> Path:
+
+def plot_grid(out_dir: str | Path, path: str | Path, *, metric: str = "nn_rel_error", target: float = 0.3) -> Path:
     """One heat map per variant of a finished 2-D sweep (Upsilon x W_N): ``metric`` on a log
     colour scale, cells at or below ``target`` outlined, diverged cells hatched."""
     import matplotlib
@@ -301,8 +354,9 @@ def plot_grid(out_dir: str | Path, path: str | Path, *, metric: str = "nn_rel_er
     xs = sorted({r[kx] for r in rows})
     vals = [r[metric] for r in rows if isinstance(r[metric], (int, float)) and r[metric] > 0]
     norm = LogNorm(min(min(vals), target), max(vals))
-    fig, axes = plt.subplots(1, len(variants), figsize=(3.6 * len(variants) + 1.2, 3.8),
-                             squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(
+        1, len(variants), figsize=(3.6 * len(variants) + 1.2, 3.8), squeeze=False, constrained_layout=True
+    )
     for ax, v in zip(axes[0], variants):
         Z = np.full((len(ys), len(xs)), np.nan)
         for r in rows:
@@ -315,13 +369,13 @@ def plot_grid(out_dir: str | Path, path: str | Path, *, metric: str = "nn_rel_er
             a, b = ys.index(r[ky]), xs.index(r[kx])
             val = r[metric]
             if isinstance(val, (int, float)):
-                ax.text(b, a, f"{val:.2g}", ha="center", va="center", fontsize=6,
-                        color="w" if im.norm(val) < 0.6 else "k")
+                ax.text(
+                    b, a, f"{val:.2g}", ha="center", va="center", fontsize=6, color="w" if im.norm(val) < 0.6 else "k"
+                )
                 if val <= target:
                     ax.add_patch(plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False, ec="r", lw=1.5))
             if r["diverged"]:
-                ax.add_patch(plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx",
-                                           edgecolor="r", lw=0))
+                ax.add_patch(plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="r", lw=0))
         ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=45, fontsize=7)
         ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys], fontsize=7)
         ax.set_xlabel(kx.split(".")[-1])
@@ -350,10 +404,22 @@ def plot_series(res: dict, path: str | Path, *, title: str = "") -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.0), sharex=True, constrained_layout=True)
     ax = axes[0]
     ax.plot(t, s["chi"], "k", lw=1.0, label="chi (true model)")
-    ax.plot(t, s["chi_ls"], "tab:blue", lw=0.8, ls="--",
-            label=f"best fixed W on phi, least squares (ratio {res['ls_ratio']:.2g})")
-    ax.plot(t, s["chi_grad"], "tab:green", lw=0.8, ls=":",
-            label=f"gradient law gamma phi (chi - chi_hat) (ratio {res['gradient_law']['ratio']:.2g})")
+    ax.plot(
+        t,
+        s["chi_ls"],
+        "tab:blue",
+        lw=0.8,
+        ls="--",
+        label=f"best fixed W on phi, least squares (ratio {res['ls_ratio']:.2g})",
+    )
+    ax.plot(
+        t,
+        s["chi_grad"],
+        "tab:green",
+        lw=0.8,
+        ls=":",
+        label=f"gradient law gamma phi (chi - chi_hat) (ratio {res['gradient_law']['ratio']:.2g})",
+    )
     lim = 1.5 * np.max(np.abs(s["chi"]))
     ax.set_ylim(-lim, lim)
     ax.set_ylabel("N m")
@@ -361,16 +427,19 @@ def plot_series(res: dict, path: str | Path, *, title: str = "") -> Path:
     ax.set_title(title or "chi(z) and its estimates", fontsize=9)
     ax = axes[1]
     ax.plot(t, s["chi"], "k", lw=1.0, label="chi")
-    ax.plot(t, s["chi_hat"], "tab:red", lw=1.0,
-            label=f"chi_hat = W_hat^T phi, W_hat of eq 40e (ratio {res['metrics']['nn_rel_error']:.3g})")
+    ax.plot(
+        t,
+        s["chi_hat"],
+        "tab:red",
+        lw=1.0,
+        label=f"chi_hat = W_hat^T phi, W_hat of eq 40e (ratio {res['metrics']['nn_rel_error']:.3g})",
+    )
     ax.set_ylabel("N m")
     ax.legend(fontsize=7, loc="upper left")
     ax = axes[2]
     floor = 1e-6
-    ax.semilogy(t, np.abs(s["chi"] - s["chi_hat"]) + floor, "tab:red", lw=0.6,
-                label="|chi - chi_hat| (eq 40e)")
-    ax.semilogy(t, np.abs(s["chi"] - s["chi_ls"]) + floor, "tab:blue", lw=0.6,
-                label="|chi - least squares|")
+    ax.semilogy(t, np.abs(s["chi"] - s["chi_hat"]) + floor, "tab:red", lw=0.6, label="|chi - chi_hat| (eq 40e)")
+    ax.semilogy(t, np.abs(s["chi"] - s["chi_ls"]) + floor, "tab:blue", lw=0.6, label="|chi - least squares|")
     ax.semilogy(t, np.abs(s["chi"]) + floor, "k", lw=0.6, alpha=0.5, label="|chi|")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("N m")
@@ -408,10 +477,18 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep", default=None, help="a finished sweep folder (examples/nn_grid.toml)")
     ap.add_argument("--spec", default="examples/nn_grid.toml", help="its spec (for the layouts)")
     ap.add_argument("--set", nargs="*", default=[], help="overrides for every analysed run")
-    ap.add_argument("--upsilon", type=float, nargs="*", default=[0.005, 50.0],
-                    help="Upsilon values (at W_N = 10) analysed per layout; none: heat map only")
-    ap.add_argument("--sign-check", action="store_true",
-                    help="run every job of --spec and write sign_check.json (delta_n >= 0, chi_hat >= 0)")
+    ap.add_argument(
+        "--upsilon",
+        type=float,
+        nargs="*",
+        default=[0.005, 50.0],
+        help="Upsilon values (at W_N = 10) analysed per layout; none: heat map only",
+    )
+    ap.add_argument(
+        "--sign-check",
+        action="store_true",
+        help="run every job of --spec and write sign_check.json (delta_n >= 0, chi_hat >= 0)",
+    )
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -426,19 +503,23 @@ def main(argv=None) -> int:
         res = analyse(cfg, keep_series=True)
         name = f"{v}_U{cfg.controller.Upsilon:g}"
         results[name] = _jsonable(res)
-        plot_series(res, out / f"chi_{name}.png", title=f"{v}, Upsilon = {cfg.controller.Upsilon:g}, "
-                    f"W_N = {cfg.controller.W_N:g}, {cfg.sim.duration:g} s")
+        plot_series(
+            res,
+            out / f"chi_{name}.png",
+            title=f"{v}, Upsilon = {cfg.controller.Upsilon:g}, W_N = {cfg.controller.W_N:g}, {cfg.sim.duration:g} s",
+        )
         print(name, json.dumps({k: results[name][k] for k in ("metrics", "ls_ratio", "gradient_law")}))
     if results:
         (out / "nn_analysis.json").write_text(json.dumps(results, indent=2))
     if a.sign_check:
-        rows = sign_check([dataclasses.replace(j, config=apply_overrides(j.config, a.set))
-                           for j in expand(spec)])
+        rows = sign_check([dataclasses.replace(j, config=apply_overrides(j.config, a.set)) for j in expand(spec)])
         (out / "sign_check.json").write_text(json.dumps(rows, indent=1))
-        print(f"sign check: {len(rows)} runs; delta_n >= 0 share min "
-              f"{min(r['delta_n_nonnegative_share'] for r in rows):.6f}; chi_hat min "
-              f"{min(r['chi_hat_min'] for r in rows):.3g}; nn_rel_error min "
-              f"{min(r['nn_rel_error'] for r in rows):.4g}; floor {max(r['floor'] for r in rows):.4f}")
+        print(
+            f"sign check: {len(rows)} runs; delta_n >= 0 share min "
+            f"{min(r['delta_n_nonnegative_share'] for r in rows):.6f}; chi_hat min "
+            f"{min(r['chi_hat_min'] for r in rows):.3g}; nn_rel_error min "
+            f"{min(r['nn_rel_error'] for r in rows):.4g}; floor {max(r['floor'] for r in rows):.4f}"
+        )
     if a.sweep:
         print(plot_grid(a.sweep, out / "nn_grid_heatmap.png"))
     return 0

@@ -51,24 +51,41 @@ import numpy as np
 from umsnn_mj.errors import ConfigError
 
 LAWS: dict[str, dict[str, tuple[str, list[str]]]] = {
-    "manipulator": {"paper": ("default", []), "theorem1": ("theorem1", []),
-                    "pd": ("default", ["law=pd"]), "computed-torque": ("default", ["law=computed-torque"])},
-    "vibro-cart": {"paper": ("default", []), "theorem1": ("default", ["controller.theorem=1"]),
-                   "pd": ("pd", []), "computed-torque": ("computed-torque", [])},  # gains: presets.py
+    "manipulator": {
+        "paper": ("default", []),
+        "theorem1": ("theorem1", []),
+        "pd": ("default", ["law=pd"]),
+        "computed-torque": ("default", ["law=computed-torque"]),
+    },
+    "vibro-cart": {
+        "paper": ("default", []),
+        "theorem1": ("default", ["controller.theorem=1"]),
+        "pd": ("pd", []),
+        "computed-torque": ("computed-torque", []),
+    },  # gains: presets.py
 }
 
 TASKS = {
-    "manipulator": {"duration": 60.0, "quick_duration": 20.0, "settle_time": 10.0, "rms": ("rms_q1", 1e-2),
-                    "tau_abs": 60.0, "metrics": ("rms_q1", "max_q1", "tau_min", "tau_max", "t_tau_alarm"),
-                    "text": "no divergence, RMS q1 error after 10 s <= 1e-2 rad, |tau| <= 60 N m over 60 s"},
-    "vibro-cart": {"duration": 6.6, "settle_time": 1.0, "rms": ("rms_theta", 0.05), "travel": 0.30,
-                   "metrics": ("rms_theta", "max_theta", "cart_displacement", "tau_min", "tau_max"),
-                   "text": "no divergence, RMS theta error after 1 s <= 0.05 rad, travel within 30 % "
-                           "of x_d over one 6.6 s cycle"},
+    "manipulator": {
+        "duration": 60.0,
+        "quick_duration": 20.0,
+        "settle_time": 10.0,
+        "rms": ("rms_q1", 1e-2),
+        "tau_abs": 60.0,
+        "metrics": ("rms_q1", "max_q1", "tau_min", "tau_max", "t_tau_alarm"),
+        "text": "no divergence, RMS q1 error after 10 s <= 1e-2 rad, |tau| <= 60 N m over 60 s",
+    },
+    "vibro-cart": {
+        "duration": 6.6,
+        "settle_time": 1.0,
+        "rms": ("rms_theta", 0.05),
+        "travel": 0.30,
+        "metrics": ("rms_theta", "max_theta", "cart_displacement", "tau_min", "tau_max"),
+        "text": "no divergence, RMS theta error after 1 s <= 0.05 rad, travel within 30 % of x_d over one 6.6 s cycle",
+    },
 }
 
-MODEL_PARAMS = {"manipulator": ("m1", "m2", "lc1", "lc2", "I1", "I2", "c1", "c2"),
-                "vibro-cart": ("M", "m", "l", "mu")}
+MODEL_PARAMS = {"manipulator": ("m1", "m2", "lc1", "lc2", "I1", "I2", "c1", "c2"), "vibro-cart": ("M", "m", "l", "mu")}
 
 
 @dataclass(frozen=True)
@@ -81,12 +98,20 @@ class Family:
 
 # per plant, the levels of each family: the arm's torques are tens of N m, the cart's tenths
 LEVELS = {
-    "manipulator": {"tau_noise": (0, 0.1, 0.3, 1, 3, 10), "lag": (0, 2, 5, 10, 20, 50),
-                    "delay": (0, 1, 2, 5, 10, 20), "saturation": ("off", 40, 20, 10, 5, 2),
-                    "pushes": (0, 1, 3, 10, 30, 100)},
-    "vibro-cart": {"tau_noise": (0, 0.003, 0.01, 0.03, 0.1, 0.3), "lag": (0, 0.5, 1, 2, 5, 10),
-                   "delay": (0, 10, 25, 50, 100, 250), "saturation": ("off", 1, 0.7, 0.5, 0.3, 0.2),
-                   "pushes": (0, 0.01, 0.03, 0.1, 0.3, 1)},
+    "manipulator": {
+        "tau_noise": (0, 0.1, 0.3, 1, 3, 10),
+        "lag": (0, 2, 5, 10, 20, 50),
+        "delay": (0, 1, 2, 5, 10, 20),
+        "saturation": ("off", 40, 20, 10, 5, 2),
+        "pushes": (0, 1, 3, 10, 30, 100),
+    },
+    "vibro-cart": {
+        "tau_noise": (0, 0.003, 0.01, 0.03, 0.1, 0.3),
+        "lag": (0, 0.5, 1, 2, 5, 10),
+        "delay": (0, 10, 25, 50, 100, 250),
+        "saturation": ("off", 1, 0.7, 0.5, 0.3, 0.2),
+        "pushes": (0, 0.01, 0.03, 0.1, 0.3, 1),
+    },
 }
 
 
@@ -148,21 +173,28 @@ def plan(plant: str, laws, *, quick: bool = False, seeds: int | None = None) -> 
     fams = families(plant)
     seeds = n_seeds(quick=quick, seeds=seeds)
     if quick:  # three levels per family (0, the second, the last)
-        fams = tuple(Family(f.name, f.label, (f.levels[0], f.levels[2], f.levels[-1]), f.stochastic)
-                     for f in fams)
+        fams = tuple(Family(f.name, f.label, (f.levels[0], f.levels[2], f.levels[-1]), f.stochastic) for f in fams)
     out = []
     for law in laws:
         for f in fams:
             for level in f.levels:
                 n = seeds if (f.stochastic and not is_zero(level)) else 1
                 for s in range(n):
-                    out.append({"law": law, "family": f.name, "level": level,
-                                "seed": s if n > 1 else 0, "overrides": overrides(plant, f.name, level, s)})
+                    out.append(
+                        {
+                            "law": law,
+                            "family": f.name,
+                            "level": level,
+                            "seed": s if n > 1 else 0,
+                            "overrides": overrides(plant, f.name, level, s),
+                        }
+                    )
     return out
 
 
-def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: float | None = None,
-               seeds: int | None = None):
+def build_spec(
+    plant: str, laws, *, quick: bool = False, out: Path, duration: float | None = None, seeds: int | None = None
+):
     from umsnn_mj.studies.spec import parse_spec
 
     task = TASKS[plant]
@@ -174,8 +206,7 @@ def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: fl
     variants = []
     for i, r in enumerate(rows):
         preset, extra = entries[r["law"]]
-        v = {"name": f"{i:04d}/{r['law']}/{r['family']}/{r['level']}/{r['seed']}", "preset": preset,
-             "seed": r["seed"]}
+        v = {"name": f"{i:04d}/{r['law']}/{r['family']}/{r['level']}/{r['seed']}", "preset": preset, "seed": r["seed"]}
         for o in extra:
             k, x = o.split("=", 1)
             v[k] = x
@@ -183,10 +214,15 @@ def build_spec(plant: str, laws, *, quick: bool = False, out: Path, duration: fl
         variants.append(v)
     if duration is None:
         duration = task.get("quick_duration", task["duration"]) if quick else task["duration"]
-    raw = {"name": f"robustness-{plant}", "plant": plant, "duration": duration,
-           "metrics": list(task["metrics"]),
-           "base": {"sim.settle_time": task["settle_time"], "log.scene": False},
-           "out": str(out), "variants": variants}
+    raw = {
+        "name": f"robustness-{plant}",
+        "plant": plant,
+        "duration": duration,
+        "metrics": list(task["metrics"]),
+        "base": {"sim.settle_time": task["settle_time"], "log.scene": False},
+        "out": str(out),
+        "variants": variants,
+    }
     return parse_spec(raw, source=f"robustness {plant}"), rows
 
 
@@ -211,8 +247,7 @@ def law_entry(plant: str, law: str) -> tuple[str, list[str]]:
     try:
         spec = resolve_law(law)
     except ConfigError as exc:
-        raise ConfigError(f"{exc}; or a scorecard name: {', '.join(LAWS[plant])} "
-                          f"(allowed: {allowed_text()})") from None
+        raise ConfigError(f"{exc}; or a scorecard name: {', '.join(LAWS[plant])} (allowed: {allowed_text()})") from None
     return "default", [f"law={spec.spec}"]
 
 
@@ -252,7 +287,7 @@ def scorecard(plant: str, laws, rows: list[dict], results: list[dict], travel0=N
     fams = {f.name: f for f in families(plant)}
     ok = [succeeded(plant, r, travel0) for r in results]
     table: dict = {}
-    for (r, s) in zip(rows, ok):
+    for r, s in zip(rows, ok):
         cell = table.setdefault(r["law"], {}).setdefault(r["family"], {}).setdefault(str(r["level"]), [])
         cell.append(bool(s))
     card = {"plant": plant, "task": TASKS[plant]["text"], "laws": {}}
@@ -263,12 +298,20 @@ def scorecard(plant: str, laws, rows: list[dict], results: list[dict], travel0=N
             nonzero = [x for lv, v in by_level.items() if not is_zero(_level(lv)) for x in v]
             fam_scores[fname] = sum(nonzero) / len(nonzero) if nonzero else None
         scores = [v for v in fam_scores.values() if v is not None]
-        card["laws"][law] = {"families": fam_scores, "levels": levels,
-                             "overall": sum(scores) / len(scores) if scores else None}
-    run_levels = {f: [str(v) for v in x.levels if any(str(v) in card["laws"][law]["levels"].get(f, {})
-                                                    for law in laws)] for f, x in fams.items()}
-    card["families"] = {f: {"label": x.label, "levels": run_levels[f], "stochastic": x.stochastic}
-                        for f, x in fams.items() if run_levels[f]}
+        card["laws"][law] = {
+            "families": fam_scores,
+            "levels": levels,
+            "overall": sum(scores) / len(scores) if scores else None,
+        }
+    run_levels = {
+        f: [str(v) for v in x.levels if any(str(v) in card["laws"][law]["levels"].get(f, {}) for law in laws)]
+        for f, x in fams.items()
+    }
+    card["families"] = {
+        f: {"label": x.label, "levels": run_levels[f], "stochastic": x.stochastic}
+        for f, x in fams.items()
+        if run_levels[f]
+    }
     return card
 
 
@@ -347,8 +390,10 @@ def write_outputs(card: dict, out: Path) -> list[Path]:
 
 
 def warning(ran: float, full: float) -> str:
-    return (f"**Warning: rollouts of {ran:g} s, shorter than the task's {full:g} s; the criteria "
-            "judge the shorter runs, so these scores are not the task's.**")
+    return (
+        f"**Warning: rollouts of {ran:g} s, shorter than the task's {full:g} s; the criteria "
+        "judge the shorter runs, so these scores are not the task's.**"
+    )
 
 
 def markdown(card: dict) -> str:
@@ -362,25 +407,39 @@ def markdown(card: dict) -> str:
         if full is not None and ran < full:
             head = [warning(ran, full)]
         head.append("")
-    lines = [f"### {card['plant']}: robustness scorecard", "", *head,
-             f"Task: {card['task']}. A cell is the fraction of the rollouts at the family's "
-             "non-zero levels that succeeded"
-             + (f" ({card['seeds']} seeds per level of a stochastic family, {card['rollouts']} rollouts)."
-                if "seeds" in card else "."), "",
-             "| law | " + " | ".join(fams) + " | **overall** |",
-             "|---|" + "---|" * (len(fams) + 1)]
+    lines = [
+        f"### {card['plant']}: robustness scorecard",
+        "",
+        *head,
+        f"Task: {card['task']}. A cell is the fraction of the rollouts at the family's "
+        "non-zero levels that succeeded"
+        + (
+            f" ({card['seeds']} seeds per level of a stochastic family, {card['rollouts']} rollouts)."
+            if "seeds" in card
+            else "."
+        ),
+        "",
+        "| law | " + " | ".join(fams) + " | **overall** |",
+        "|---|" + "---|" * (len(fams) + 1),
+    ]
     for law in laws:
         s = card["laws"][law]
         cells = [("n/a" if s["families"].get(f) is None else f"{s['families'][f]:.2f}") for f in fams]
         overall = "n/a" if s["overall"] is None else f"**{s['overall']:.2f}**"
         lines.append(f"| {law} | " + " | ".join(cells) + f" | {overall} |")
     lines.append("")
-    lines += ["Success per level (level 0 / off: the unperturbed run):", "",
-              "| family | levels | " + " | ".join(laws) + " |", "|---|---|" + "---|" * len(laws)]
+    lines += [
+        "Success per level (level 0 / off: the unperturbed run):",
+        "",
+        "| family | levels | " + " | ".join(laws) + " |",
+        "|---|---|" + "---|" * len(laws),
+    ]
     for f in fams:
         info = card["families"][f]
-        cells = [" ".join(f"{card['laws'][law]['levels'].get(f, {}).get(lv, float('nan')):.2f}"
-                          for lv in info["levels"]) for law in laws]
+        cells = [
+            " ".join(f"{card['laws'][law]['levels'].get(f, {}).get(lv, float('nan')):.2f}" for lv in info["levels"])
+            for law in laws
+        ]
         lines.append(f"| {f} | {info['label']}: {', '.join(info['levels'])} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -393,24 +452,39 @@ def claim_root(root: Path, plant: str) -> None:
     check_output_dir(root, what="robustness folder")
     if root.is_dir() and any(root.iterdir()):
         own = False
-        for f, key in ((root / "scorecard.json", "plant"), (root / "sweep" / "manifest.json", "study"),
-                       (root / "sweep" / "manifest.json", "name")):
+        for f, key in (
+            (root / "scorecard.json", "plant"),
+            (root / "sweep" / "manifest.json", "study"),
+            (root / "sweep" / "manifest.json", "name"),
+        ):
             try:
                 own = own or json.loads(f.read_text()).get(key) in (plant, f"robustness-{plant}")
             except (OSError, ValueError, AttributeError):
                 pass
         if not own:
-            raise ConfigError(f"{root} is not empty and holds no {plant} robustness study: "
-                              "choose another --out (a new or empty folder)")
+            raise ConfigError(
+                f"{root} is not empty and holds no {plant} robustness study: "
+                "choose another --out (a new or empty folder)"
+            )
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create {root}: {os_error_text(exc)}; choose another --out") from None
 
 
-def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str = "local",
-                   address=None, workers=None, out=None, progress: bool = True,
-                   duration: float | None = None, seeds: int | None = None) -> int:
+def robustness_cli(
+    *,
+    plant: str,
+    laws=None,
+    quick: bool = False,
+    backend: str = "local",
+    address=None,
+    workers=None,
+    out=None,
+    progress: bool = True,
+    duration: float | None = None,
+    seeds: int | None = None,
+) -> int:
     """Run (or resume) the scorecard of ``plant`` and write it; ``duration`` shortens every
     rollout (a smoke test: the task's criteria then judge the shorter runs)."""
     from umsnn_mj.plants import get_plant
@@ -429,8 +503,7 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     claim_root(root, plant)  # before the plan is built: a folder that is not ours fails at once
     spec, rows = build_spec(plant, laws, quick=quick, out=root / "sweep", duration=duration, seeds=seeds)
     laws = list(dict.fromkeys(r["law"] for r in rows))  # as the tables name them
-    run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress,
-              study=f"robustness-{plant}")
+    run_sweep(spec, backend=backend, address=address, workers=workers, progress=progress, study=f"robustness-{plant}")
     man = read_manifest(root / "sweep")
     by_index = {r["index"]: r for r in result_rows(root / "sweep", man)}
     results = [by_index[i] for i in range(len(rows))]
@@ -448,6 +521,8 @@ def robustness_cli(*, plant: str, laws=None, quick: bool = False, backend: str =
     if spec.duration < TASKS[plant]["duration"]:
         import sys
 
-        print(f"umsnn-mj robustness: {warning(spec.duration, TASKS[plant]['duration'])}"
-              .replace("**", ""), file=sys.stderr)
+        print(
+            f"umsnn-mj robustness: {warning(spec.duration, TASKS[plant]['duration'])}".replace("**", ""),
+            file=sys.stderr,
+        )
     return 0

@@ -92,8 +92,21 @@ import numpy as np
 
 from umsnn_mj.errors import ConfigError
 
-TOP_FIELDS = ("name", "plant", "preset", "duration", "metrics", "objective", "logs", "out",
-              "base", "grid", "random", "monte_carlo", "variants")
+TOP_FIELDS = (
+    "name",
+    "plant",
+    "preset",
+    "duration",
+    "metrics",
+    "objective",
+    "logs",
+    "out",
+    "base",
+    "grid",
+    "random",
+    "monte_carlo",
+    "variants",
+)
 SECTIONS = ("params", "controller", "baseline", "reference", "sim", "log", "perturb", "model_error_pct")
 DIST_FIELDS = ("low", "high", "log", "choices", "mean", "sigma")
 MC_DIST_FIELDS = DIST_FIELDS + ("pct",)
@@ -195,23 +208,36 @@ class Job:
 
 # --- metrics ---------------------------------------------------------------------------------
 
+
 def known_metrics(plant: str) -> tuple[str, ...]:
     """Metric names of :func:`umsnn_mj.sim.metrics.compute_metrics` for ``plant``, errors first."""
     from umsnn_mj.plants import get_plant
     from umsnn_mj.sim.metrics import compute_metrics
 
     n = 3
-    topics = {"/state": {"t": np.arange(n) * 0.1, "q": np.zeros((n, 2))},
-              "/errors": {"q_tilde": np.zeros((n, 2))}, "/control": {"tau": np.zeros(n)}}
-    names = [k for k in compute_metrics(topics, plant=plant, settle_time=0.0, band=1.0, tau_alarm=1.0,
-                                        cycle=1.0 if get_plant(plant).cyclic else None)
-             if k not in ("diverged", "settle_time", "band")]
+    topics = {
+        "/state": {"t": np.arange(n) * 0.1, "q": np.zeros((n, 2))},
+        "/errors": {"q_tilde": np.zeros((n, 2))},
+        "/control": {"tau": np.zeros(n)},
+    }
+    names = [
+        k
+        for k in compute_metrics(
+            topics,
+            plant=plant,
+            settle_time=0.0,
+            band=1.0,
+            tau_alarm=1.0,
+            cycle=1.0 if get_plant(plant).cyclic else None,
+        )
+        if k not in ("diverged", "settle_time", "band")
+    ]
     order = ("rms_", "max_", "iae_", "settling_time_", "tau_", "cart_", "t_", "n_")
-    return tuple(sorted(names, key=lambda k: next(i for i, p in enumerate(order + ("",))
-                                                  if k.startswith(p))))
+    return tuple(sorted(names, key=lambda k: next(i for i, p in enumerate(order + ("",)) if k.startswith(p))))
 
 
 # --- parsing ---------------------------------------------------------------------------------
+
 
 def _err(source: str, where: str, msg: str) -> ConfigError:
     return ConfigError(f"{source}: {where}: {msg}".replace("\n", " "))
@@ -256,12 +282,24 @@ def _parse_dist(d, where: str, source: str, *, mc: bool) -> Dist:
     for k in d:
         if k not in allowed:
             raise _err(source, f"{where}.{k}", f"unknown field; allowed {', '.join(allowed)}")
-    forms = [f for f, keys in (("pct", ("pct",)), ("range", ("low", "high")),
-                               ("choices", ("choices",)), ("normal", ("sigma",)))
-             if any(x in d for x in keys)]
+    forms = [
+        f
+        for f, keys in (
+            ("pct", ("pct",)),
+            ("range", ("low", "high")),
+            ("choices", ("choices",)),
+            ("normal", ("sigma",)),
+        )
+        if any(x in d for x in keys)
+    ]
     if len(forms) != 1:
-        raise _err(source, where, "give exactly one of pct, low/high, choices, sigma"
-                   if mc else "give exactly one of low/high, choices, sigma")
+        raise _err(
+            source,
+            where,
+            "give exactly one of pct, low/high, choices, sigma"
+            if mc
+            else "give exactly one of low/high, choices, sigma",
+        )
     form = forms[0]
     if "log" in d and form != "range":
         raise _err(source, f"{where}.log", "only with low/high")
@@ -296,15 +334,19 @@ def _parse_dist(d, where: str, source: str, *, mc: bool) -> Dist:
     if not isinstance(log, bool):
         raise _err(source, f"{where}.log", f"expected true or false, got {log!r}")
     if isinstance(lo, list) or isinstance(hi, list):  # vector-valued, e.g. q0 or controller.Lambda
-        if not (isinstance(lo, list) and isinstance(hi, list) and len(lo) == len(hi) and lo
-                and all(_is_num(x) for x in lo + hi)):
+        if not (
+            isinstance(lo, list)
+            and isinstance(hi, list)
+            and len(lo) == len(hi)
+            and lo
+            and all(_is_num(x) for x in lo + hi)
+        ):
             raise _err(source, where, "low and high must be numbers or lists of numbers of one length")
         if not all(a < b for a, b in zip(lo, hi)):
             raise _err(source, where, f"empty range: low {lo!r} must be < high {hi!r} elementwise")
         if log and not all(a > 0 for a in lo):
             raise _err(source, f"{where}.low", "log = true needs low > 0")
-        return Dist("loguniform" if log else "uniform", low=tuple(map(float, lo)),
-                    high=tuple(map(float, hi)))
+        return Dist("loguniform" if log else "uniform", low=tuple(map(float, lo)), high=tuple(map(float, hi)))
     for nm, v in (("low", lo), ("high", hi)):
         if not _is_num(v):
             raise _err(source, f"{where}.{nm}", f"expected a number, got {v!r}")
@@ -346,8 +388,7 @@ def _parse_draws(tbl, where: str, source: str, *, base_cfg, mc: bool) -> Draws:
             for f, d in items:
                 w = f"{where}.{f}"
                 if f not in allowed:
-                    raise _err(source, w, f"not a model parameter of {base_cfg.plant}; "
-                               f"allowed {', '.join(allowed)}")
+                    raise _err(source, w, f"not a model parameter of {base_cfg.plant}; allowed {', '.join(allowed)}")
                 key = f"model_error_pct.{f}"
                 if key in dists:
                     raise _err(source, w, "given twice")
@@ -356,8 +397,13 @@ def _parse_draws(tbl, where: str, source: str, *, base_cfg, mc: bool) -> Draws:
         flat = _flatten(rest, where, source)
         dists = {k: _parse_dist(v, f"{where}.{k}", source, mc=False) for k, v in flat.items()}
     if not dists:
-        raise _err(source, where, "no parameters to draw (add e.g. m2 = { pct = 20 })" if mc
-                   else "no parameters to draw (add e.g. \"controller.K1\" = { low = 1, high = 4 })")
+        raise _err(
+            source,
+            where,
+            "no parameters to draw (add e.g. m2 = { pct = 20 })"
+            if mc
+            else 'no parameters to draw (add e.g. "controller.K1" = { low = 1, high = 4 })',
+        )
     return Draws(n=n, seed=seed, dists=dists, tag=MC_TAG if mc else RANDOM_TAG)
 
 
@@ -384,13 +430,13 @@ def load_spec(path: str | Path, *, changes: dict | None = None) -> Spec:
     except OSError as exc:
         raise ConfigError(f"cannot read spec {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"spec {path} is not UTF-8 text (byte {exc.start}): save it as UTF-8 "
-                          "TOML") from None
+        raise ConfigError(f"spec {path} is not UTF-8 text (byte {exc.start}): save it as UTF-8 TOML") from None
     return parse_spec(text, source=path.name, default_name=path.stem, changes=changes)
 
 
-def parse_spec(text_or_dict: str | dict, *, source: str = "spec", default_name: str = "sweep",
-               changes: dict | None = None) -> Spec:
+def parse_spec(
+    text_or_dict: str | dict, *, source: str = "spec", default_name: str = "sweep", changes: dict | None = None
+) -> Spec:
     """Parse and check a spec given as TOML text or as the dict tomllib would return."""
     if isinstance(text_or_dict, str):
         try:
@@ -405,7 +451,7 @@ def parse_spec(text_or_dict: str | dict, *, source: str = "spec", default_name: 
         _set_path(raw, k, v)
     spec = _parse(raw, source, default_name)
     object.__setattr__(spec, "_jobs", expand(spec))  # every config built now: bad values fail
-    return spec                                      # before any rollout
+    return spec  # before any rollout
 
 
 def _parse(raw: dict, source: str, default_name: str) -> Spec:
@@ -473,10 +519,12 @@ def _parse(raw: dict, source: str, default_name: str) -> Spec:
                 raise _err(source, f"{w}[{i}]", f"duplicate value {v!r}")
             seen.append(r)
 
-    rnd = _parse_draws(raw["random"], "random", source, base_cfg=base_cfg, mc=False) \
-        if "random" in raw else None
-    mc = _parse_draws(raw["monte_carlo"], "monte_carlo", source, base_cfg=base_cfg, mc=True) \
-        if "monte_carlo" in raw else None
+    rnd = _parse_draws(raw["random"], "random", source, base_cfg=base_cfg, mc=False) if "random" in raw else None
+    mc = (
+        _parse_draws(raw["monte_carlo"], "monte_carlo", source, base_cfg=base_cfg, mc=True)
+        if "monte_carlo" in raw
+        else None
+    )
     if rnd is not None:
         for k in rnd.dists:
             _check_key(base_cfg, k, rnd.draw(0)[k], f"random.{k}", source)
@@ -515,8 +563,7 @@ def _parse(raw: dict, source: str, default_name: str) -> Spec:
 
     # a key varies in one place only
     owners: dict[str, str] = {}
-    for where, keys in (("grid", grid), ("random", rnd.dists if rnd else {}),
-                        ("monte_carlo", mc.dists if mc else {})):
+    for where, keys in (("grid", grid), ("random", rnd.dists if rnd else {}), ("monte_carlo", mc.dists if mc else {})):
         for k in keys:
             if k in owners:
                 raise _err(source, f"{where}.{k}", f"also varied in [{owners[k]}]")
@@ -548,12 +595,27 @@ def _parse(raw: dict, source: str, default_name: str) -> Spec:
     out = raw.get("out", f"runs/sweeps/{name}")
     if not isinstance(out, str) or not out:
         raise _err(source, "out", f"expected a path string, got {out!r}")
-    return Spec(plant=plant, name=name, source=source, preset=preset, duration=duration,
-                base=base, grid=grid, random=rnd, monte_carlo=mc, variants=tuple(vs),
-                metrics=tuple(metrics), objective=objective, logs=logs, out=Path(out), raw=raw)
+    return Spec(
+        plant=plant,
+        name=name,
+        source=source,
+        preset=preset,
+        duration=duration,
+        base=base,
+        grid=grid,
+        random=rnd,
+        monte_carlo=mc,
+        variants=tuple(vs),
+        metrics=tuple(metrics),
+        objective=objective,
+        logs=logs,
+        out=Path(out),
+        raw=raw,
+    )
 
 
 # --- expansion -------------------------------------------------------------------------------
+
 
 def _resolved(cfg, key: str):
     """The value of override ``key`` in the resolved config (JSON types)."""
@@ -589,8 +651,11 @@ def _non_default(obj):
             if sub or type(v) is not _default_type(f):
                 out[f.name] = {"__type__": type(v).__name__, **sub}
             continue
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+        )
         if default is dataclasses.MISSING or v != default:
             out[f.name] = _jsonable(v)
     return out
@@ -630,16 +695,21 @@ def expand(spec: Spec) -> list[Job]:
     if spec._jobs is not None:
         return list(spec._jobs)
     grid_keys = list(spec.grid)
-    n_rows = len(spec.variants) * math.prod(len(spec.grid[k]) for k in grid_keys) * \
-        (spec.random.n if spec.random else 1) * (spec.monte_carlo.n if spec.monte_carlo else 1)
+    n_rows = (
+        len(spec.variants)
+        * math.prod(len(spec.grid[k]) for k in grid_keys)
+        * (spec.random.n if spec.random else 1)
+        * (spec.monte_carlo.n if spec.monte_carlo else 1)
+    )
     if n_rows > MAX_ROWS:
-        raise ConfigError(f"{spec.source}: the spec expands to {n_rows} rollouts, more than the "
-                          f"limit of {MAX_ROWS}: use fewer grid values, draws or variants (or "
-                          "split it into several specs)")
+        raise ConfigError(
+            f"{spec.source}: the spec expands to {n_rows} rollouts, more than the "
+            f"limit of {MAX_ROWS}: use fewer grid values, draws or variants (or "
+            "split it into several specs)"
+        )
     points = list(itertools.product(*(spec.grid[k] for k in grid_keys)))
     rnd = [(j, spec.random.draw(j)) for j in range(spec.random.n)] if spec.random else [(None, {})]
-    mc = [(i, spec.monte_carlo.draw(i)) for i in range(spec.monte_carlo.n)] \
-        if spec.monte_carlo else [(None, {})]
+    mc = [(i, spec.monte_carlo.draw(i)) for i in range(spec.monte_carlo.n)] if spec.monte_carlo else [(None, {})]
     varying = spec.varying
     jobs: list[Job] = []
     for v in spec.variants:
@@ -657,9 +727,10 @@ def expand(spec: Spec) -> list[Job]:
                             apply_overrides(base, fixed)
                         cfg = apply_overrides(cfg_point, {**rv, **mv}) if rv or mv else cfg_point
                     except ConfigError as exc:
-                        where = ", ".join([f"variant {v.name}"] + [f"{k}={x!r}" for k, x in
-                                                                  {**dict(zip(grid_keys, point)),
-                                                                   **rv, **mv}.items()])
+                        where = ", ".join(
+                            [f"variant {v.name}"]
+                            + [f"{k}={x!r}" for k, x in {**dict(zip(grid_keys, point)), **rv, **mv}.items()]
+                        )
                         raise _err(spec.source, f"rollout {len(jobs)} ({where})", str(exc)) from None
                     d = cfg.to_dict()
                     params = {}
@@ -676,6 +747,15 @@ def expand(spec: Spec) -> list[Job]:
                             for p in parts:
                                 x = x[p]
                         params[k] = x
-                    jobs.append(Job(index=len(jobs), key=config_key(cfg), variant=v.name,
-                                    params=params, random_draw=j, mc_draw=i, config=cfg))
+                    jobs.append(
+                        Job(
+                            index=len(jobs),
+                            key=config_key(cfg),
+                            variant=v.name,
+                            params=params,
+                            random_draw=j,
+                            mc_draw=i,
+                            config=cfg,
+                        )
+                    )
     return jobs

@@ -78,10 +78,16 @@ def candidates(rows: list[dict], man: dict) -> list[dict]:
         ok = [r for r in rs if not r["diverged"]]
         vals = np.array([_num(r[obj]) for r in ok])
         vals = vals[np.isfinite(vals)]
-        out.append({"variant": rs[0]["variant"], "params": {k: rs[0][k] for k in keys},
-                    "n": len(rs), "success": len(ok) / len(rs),
-                    "mean": float(vals.mean()) if len(vals) else math.nan,
-                    "worst": float(vals.max()) if len(vals) else math.nan})
+        out.append(
+            {
+                "variant": rs[0]["variant"],
+                "params": {k: rs[0][k] for k in keys},
+                "n": len(rs),
+                "success": len(ok) / len(rs),
+                "mean": float(vals.mean()) if len(vals) else math.nan,
+                "worst": float(vals.max()) if len(vals) else math.nan,
+            }
+        )
     out.sort(key=lambda c: (-c["success"], c["mean"] if math.isfinite(c["mean"]) else math.inf))
     return out
 
@@ -117,13 +123,11 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
     files: list[Path] = []
     variants = [v for v in man["variants"] if any(r["variant"] == v for r in rows)]
     by_var = {v: [r for r in rows if r["variant"] == v] for v in variants}
-    metrics = [m for m in man["metrics"]
-               if any(math.isfinite(_num(r[m])) for r in rows)]  # skip all-empty metrics
+    metrics = [m for m in man["metrics"] if any(math.isfinite(_num(r[m])) for r in rows)]  # skip all-empty metrics
 
     # success rate
     succ = {v: sum(not r["diverged"] for r in rs) / len(rs) for v, rs in by_var.items()}
-    with _saved(plt, files, sdir / "success_rate.png",
-                figsize=(max(4.0, 0.9 * len(variants) + 2), 3.2)) as (fig, ax):
+    with _saved(plt, files, sdir / "success_rate.png", figsize=(max(4.0, 0.9 * len(variants) + 2), 3.2)) as (fig, ax):
         ax.bar(range(len(variants)), [100 * succ[v] for v in variants], color="tab:green")
         ax.set_xticks(range(len(variants)), variants, rotation=30, ha="right")
         ax.set_ylim(0, 105)
@@ -134,8 +138,10 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
     if metrics:
         nc = min(3, len(metrics))
         nr = math.ceil(len(metrics) / nc)
-        with _saved(plt, files, sdir / "metrics_boxplot.png", nr, nc,
-                    figsize=(4.2 * nc, 3.0 * nr), squeeze=False) as (fig, axes):
+        with _saved(plt, files, sdir / "metrics_boxplot.png", nr, nc, figsize=(4.2 * nc, 3.0 * nr), squeeze=False) as (
+            fig,
+            axes,
+        ):
             for ax, m in zip(axes.flat, metrics):
                 data = []
                 for v in variants:
@@ -147,7 +153,7 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
                     ax.set_yscale("log")
                 plt.setp(ax.get_xticklabels(), rotation=30, ha="right")
                 ax.grid(alpha=0.3)
-            for ax in list(axes.flat)[len(metrics):]:
+            for ax in list(axes.flat)[len(metrics) :]:
                 ax.axis("off")
             fig.suptitle(f"{man['name']}: metrics of the rollouts that did not diverge")
 
@@ -161,10 +167,15 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
             panels = metrics + (["success"] if any(r["diverged"] for r in rows) else [])
             nc = min(3, len(panels))
             nr = math.ceil(len(panels) / nc)
-            with _saved(plt, files, sdir / f"heatmap_{_safe(v)}.png", nr, nc,
-                        figsize=(1.0 + 0.75 * len(xs) * nc + 1.2 * nc,
-                                 0.9 + 0.55 * len(ys) * nr + 0.6 * nr),
-                        squeeze=False) as (fig, axes):
+            with _saved(
+                plt,
+                files,
+                sdir / f"heatmap_{_safe(v)}.png",
+                nr,
+                nc,
+                figsize=(1.0 + 0.75 * len(xs) * nc + 1.2 * nc, 0.9 + 0.55 * len(ys) * nr + 0.6 * nr),
+                squeeze=False,
+            ) as (fig, axes):
                 for ax, m in zip(axes.flat, panels):
                     Z = np.full((len(ys), len(xs)), np.nan)
                     bad = np.zeros_like(Z, dtype=bool)
@@ -191,34 +202,47 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
                     for a in range(len(ys)):
                         for b in range(len(xs)):
                             if np.isfinite(Z[a, b]):
-                                ax.text(b, a, f"{Z[a, b]:.2g}", ha="center", va="center",
-                                        fontsize=7, color="w" if shade[a, b] < 0.6 else "k")
+                                ax.text(
+                                    b,
+                                    a,
+                                    f"{Z[a, b]:.2g}",
+                                    ha="center",
+                                    va="center",
+                                    fontsize=7,
+                                    color="w" if shade[a, b] < 0.6 else "k",
+                                )
                             if bad[a, b]:
-                                ax.add_patch(plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False,
-                                                           hatch="xx", edgecolor="r", lw=0))
+                                ax.add_patch(
+                                    plt.Rectangle((b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="r", lw=0)
+                                )
                     ax.set_xticks(range(len(xs)), [_fmt(x) for x in xs], rotation=45)
                     ax.set_yticks(range(len(ys)), [_fmt(y) for y in ys])
                     ax.set_xlabel(_label(kx))
                     ax.set_ylabel(_label(ky))
                     ax.set_title(m if m != "success" else "share not diverged")
                     fig.colorbar(im, ax=ax, shrink=0.85)
-                for ax in list(axes.flat)[len(panels):]:
+                for ax in list(axes.flat)[len(panels) :]:
                     ax.axis("off")
-                notes = (["mean over the draws in a cell"] if man["random"] or man["monte_carlo"]
-                         else []) + (["hatched: a rollout diverged"] if bad.any() else [])
+                notes = (["mean over the draws in a cell"] if man["random"] or man["monte_carlo"] else []) + (
+                    ["hatched: a rollout diverged"] if bad.any() else []
+                )
                 fig.suptitle(f"{man['name']} / {v}" + (f" ({'; '.join(notes)})" if notes else ""))
 
     # tables
     n_total = len(man["jobs"])
     n_div = sum(bool(r["diverged"]) for r in rows)
-    lines = [f"# Sweep {man['name']} ({man['plant']})", "",
-             f"{len(rows)} of {n_total} rollouts finished, {n_div} diverged. "
-             f"Objective: `{man['objective']}` (lowest first).", "", "## Success rate", ""]
-    srows = [[v, len(by_var[v]), sum(not r["diverged"] for r in by_var[v]),
-              f"{100 * succ[v]:.0f} %"] for v in variants]
+    lines = [
+        f"# Sweep {man['name']} ({man['plant']})",
+        "",
+        f"{len(rows)} of {n_total} rollouts finished, {n_div} diverged. "
+        f"Objective: `{man['objective']}` (lowest first).",
+        "",
+        "## Success rate",
+        "",
+    ]
+    srows = [[v, len(by_var[v]), sum(not r["diverged"] for r in by_var[v]), f"{100 * succ[v]:.0f} %"] for v in variants]
     lines += _md_table(["variant", "rollouts", "did not diverge", "success rate"], srows)
-    lines += ["", "## Metrics per variant", "",
-              "Median [min, max] over the rollouts that did not diverge.", ""]
+    lines += ["", "## Metrics per variant", "", "Median [min, max] over the rollouts that did not diverge.", ""]
     mrows = []
     for v in variants:
         cells = [v]
@@ -231,19 +255,24 @@ def summarize(out: str | Path, *, echo: bool = True) -> list[Path]:
     cands = candidates(rows, man)
     pkeys = list(man["grid"]) + list(man["random"])
     mc = bool(man["monte_carlo"])
-    header = ["rank", "variant", *[_label(k) for k in pkeys], "rollouts", "success",
-              f"mean {man['objective']}"] + ([f"worst {man['objective']}"] if mc else [])
-    crows = [[i + 1, c["variant"], *[c["params"][k] for k in pkeys], c["n"],
-              f"{100 * c['success']:.0f} %", c["mean"]] + ([c["worst"]] if mc else [])
-             for i, c in enumerate(cands[:TOP])]
+    header = ["rank", "variant", *[_label(k) for k in pkeys], "rollouts", "success", f"mean {man['objective']}"] + (
+        [f"worst {man['objective']}"] if mc else []
+    )
+    crows = [
+        [i + 1, c["variant"], *[c["params"][k] for k in pkeys], c["n"], f"{100 * c['success']:.0f} %", c["mean"]]
+        + ([c["worst"]] if mc else [])
+        for i, c in enumerate(cands[:TOP])
+    ]
     ranked = any(math.isfinite(c["mean"]) for c in cands)
     if ranked:
         lines += ["", f"## Best candidates (top {min(TOP, len(cands))} of {len(cands)})", ""]
         lines += _md_table(header, crows)
     else:
-        unranked = (f"no candidate ranked: the objective `{man['objective']}` is n/a in every "
-                    "rollout that did not diverge (choose an objective the runs reach, e.g. one "
-                    "of the metrics above)")
+        unranked = (
+            f"no candidate ranked: the objective `{man['objective']}` is n/a in every "
+            "rollout that did not diverge (choose an objective the runs reach, e.g. one "
+            "of the metrics above)"
+        )
         lines += ["", "## Best candidates", "", unranked[0].upper() + unranked[1:] + "."]
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in files]
     files.append(sdir / "summary.md")

@@ -55,8 +55,7 @@ from umsnn_mj.studies.spec import Job, Spec, expand, load_spec
 
 WALL_COLUMNS = ("wall_time_s",)  # differ between runs of the same spec; all others do not
 # results.csv's own columns: a varying key of the same name (a variant's ``seed``) is one of them
-FIXED_COLUMNS = ("index", "variant", "random_draw", "mc_draw", "seed", "key", "diverged", "reason",
-                 *WALL_COLUMNS)
+FIXED_COLUMNS = ("index", "variant", "random_draw", "mc_draw", "seed", "key", "diverged", "reason", *WALL_COLUMNS)
 ROW_VERSION = 1
 
 
@@ -67,6 +66,7 @@ class SweepError(UmsnnError):
 
 
 # --- one rollout (runs in a worker process or a Ray task) ------------------------------------
+
 
 def run_rollout(cfg, key: str, *, log_path: str | None = None, return_log: bool = False) -> dict:
     """Simulate ``cfg`` and return its result row (and, with ``return_log``, the MCAP bytes)."""
@@ -99,11 +99,19 @@ def run_rollout(cfg, key: str, *, log_path: str | None = None, return_log: bool 
     for k, v in metrics.items():  # JSON has no NaN/Inf
         if isinstance(v, float) and not math.isfinite(v):
             metrics[k] = None
-    row = {"row_version": ROW_VERSION, "key": key, "diverged": bool(r.diverged), "reason": r.reason,
-           "n_steps": int(r.n_steps), "env_steps": int(r.n_steps * cfg.sim.control_every),
-           "metrics": metrics, "wall_time_s": t3 - t0,
-           "timing": {"build_s": t1 - t0, "simulate_s": t2 - t1, "finish_s": t3 - t2},
-           "versions": versions(), "config": cfg.to_dict()}
+    row = {
+        "row_version": ROW_VERSION,
+        "key": key,
+        "diverged": bool(r.diverged),
+        "reason": r.reason,
+        "n_steps": int(r.n_steps),
+        "env_steps": int(r.n_steps * cfg.sim.control_every),
+        "metrics": metrics,
+        "wall_time_s": t3 - t0,
+        "timing": {"build_s": t1 - t0, "simulate_s": t2 - t1, "finish_s": t3 - t2},
+        "versions": versions(),
+        "config": cfg.to_dict(),
+    }
     if return_log:
         row["_log"] = log_bytes
     return row
@@ -117,8 +125,7 @@ def _start_method() -> str:
     import sys
     import threading
 
-    if sys.platform.startswith("linux") and threading.active_count() == 1 and \
-            "fork" in mp.get_all_start_methods():
+    if sys.platform.startswith("linux") and threading.active_count() == 1 and "fork" in mp.get_all_start_methods():
         return "fork"
     return "spawn"
 
@@ -167,6 +174,7 @@ def _warm_up(cfg) -> int:
 
 
 # --- the results folder ----------------------------------------------------------------------
+
 
 def _write_atomic(path: Path, data: bytes) -> None:
     """Write ``path`` whole or not at all: a temporary file beside it, fsync, os.replace (the
@@ -262,14 +270,12 @@ class _Lock:
             return self
         owner = self._try()
         if owner > 0 and not _pid_alive(owner):
-            print(f"sweep: {self.path} was held for process {owner}, which is gone; taking "
-                  "it over", file=sys.stderr)
+            print(f"sweep: {self.path} was held for process {owner}, which is gone; taking it over", file=sys.stderr)
             self.path.unlink(missing_ok=True)
             owner = self._try()
         if owner:
             who = f" (process {owner})" if owner > 0 else ""
-            raise SweepError(f"another sweep{who} is writing {self.path.parent}; wait for it or "
-                             "choose another --out")
+            raise SweepError(f"another sweep{who} is writing {self.path.parent}; wait for it or choose another --out")
         return self
 
     def __exit__(self, *exc):
@@ -278,16 +284,34 @@ class _Lock:
 
 
 def _manifest(spec: Spec, jobs: list[Job], study: str | None = None) -> dict:
-    return {"name": spec.name, "plant": spec.plant, "source": spec.source, "spec": spec.raw,
-            "spec_id": spec_id(spec), "study": study,
-            "metrics": list(spec.metrics), "objective": spec.objective, "logs": spec.logs,
-            "varying": spec.varying, "grid": list(spec.grid),
-            "random": list(spec.random.dists) if spec.random else [],
-            "monte_carlo": list(spec.monte_carlo.dists) if spec.monte_carlo else [],
-            "variants": [v.name for v in spec.variants],
-            "jobs": [{"index": j.index, "key": j.key, "variant": j.variant, "params": j.params,
-                      "random_draw": j.random_draw, "mc_draw": j.mc_draw,
-                      "seed": j.config.seed} for j in jobs]}
+    return {
+        "name": spec.name,
+        "plant": spec.plant,
+        "source": spec.source,
+        "spec": spec.raw,
+        "spec_id": spec_id(spec),
+        "study": study,
+        "metrics": list(spec.metrics),
+        "objective": spec.objective,
+        "logs": spec.logs,
+        "varying": spec.varying,
+        "grid": list(spec.grid),
+        "random": list(spec.random.dists) if spec.random else [],
+        "monte_carlo": list(spec.monte_carlo.dists) if spec.monte_carlo else [],
+        "variants": [v.name for v in spec.variants],
+        "jobs": [
+            {
+                "index": j.index,
+                "key": j.key,
+                "variant": j.variant,
+                "params": j.params,
+                "random_draw": j.random_draw,
+                "mc_draw": j.mc_draw,
+                "seed": j.config.seed,
+            }
+            for j in jobs
+        ],
+    }
 
 
 MANIFEST_KEYS = ("name", "metrics", "varying", "random", "monte_carlo", "jobs")
@@ -301,13 +325,14 @@ def read_manifest(out: str | Path) -> dict:
         raise ConfigError(f"{p}: missing or unreadable; is {out} a sweep folder?") from None
     missing = [k for k in MANIFEST_KEYS if not isinstance(man, dict) or k not in man]
     if missing:
-        raise ConfigError(f"{p}: not a sweep manifest (no {', '.join(missing)}); is {out} a "
-                          "sweep folder?")
-    bad = [j for j in man["jobs"] if not isinstance(j, dict) or not {"index", "key", "variant",
-                                                                    "params", "seed"} <= set(j)]
+        raise ConfigError(f"{p}: not a sweep manifest (no {', '.join(missing)}); is {out} a sweep folder?")
+    bad = [
+        j for j in man["jobs"] if not isinstance(j, dict) or not {"index", "key", "variant", "params", "seed"} <= set(j)
+    ]
     if not isinstance(man["jobs"], list) or bad:
-        raise ConfigError(f"{p}: its jobs are not a list of rows with index, key, variant, "
-                          "params and seed; is it a sweep manifest?")
+        raise ConfigError(
+            f"{p}: its jobs are not a list of rows with index, key, variant, params and seed; is it a sweep manifest?"
+        )
     return man
 
 
@@ -344,30 +369,37 @@ def claim_folder(out: Path, spec: Spec, *, study: str | None = None) -> None:
             except (OSError, ValueError):
                 old = None
             if not isinstance(old, dict) or "jobs" not in old:
-                raise ConfigError(f"{out} holds a manifest.json that is not a sweep's: choose "
-                                  "another --out")
+                raise ConfigError(f"{out} holds a manifest.json that is not a sweep's: choose another --out")
             # a manifest of an older version has no "study": its name was the study's
-            same = (old.get("study", old.get("name")) == study) if study is not None else \
-                (old.get("spec_id") == spec_id(spec) if "spec_id" in old else
-                 {k: v for k, v in (old.get("spec") or {}).items() if k != "out"}
-                 == {k: v for k, v in spec.raw.items() if k != "out"})
+            same = (
+                (old.get("study", old.get("name")) == study)
+                if study is not None
+                else (
+                    old.get("spec_id") == spec_id(spec)
+                    if "spec_id" in old
+                    else {k: v for k, v in (old.get("spec") or {}).items() if k != "out"}
+                    == {k: v for k, v in spec.raw.items() if k != "out"}
+                )
+            )
             if not same:
-                raise ConfigError(f"{out} holds the sweep of another spec ({old.get('name')!r}, "
-                                  f"{len(old['jobs'])} rows): choose another --out, or rerun that "
-                                  "spec to resume it")
+                raise ConfigError(
+                    f"{out} holds the sweep of another spec ({old.get('name')!r}, "
+                    f"{len(old['jobs'])} rows): choose another --out, or rerun that "
+                    "spec to resume it"
+                )
         elif entries:
-            own = set(entries) <= OWN_ENTRIES and all(
-                not p.is_dir() or not any(p.iterdir()) for p in entries.values())
+            own = set(entries) <= OWN_ENTRIES and all(not p.is_dir() or not any(p.iterdir()) for p in entries.values())
             if not own:
-                raise ConfigError(f"{out} is not empty and is not a sweep folder (no "
-                                  "manifest.json): choose another --out (a new or empty folder)")
+                raise ConfigError(
+                    f"{out} is not empty and is not a sweep folder (no "
+                    "manifest.json): choose another --out (a new or empty folder)"
+                )
     try:
         (out / "rows").mkdir(parents=True, exist_ok=True)
         if spec.logs:
             (out / "logs").mkdir(exist_ok=True)
     except OSError as exc:
-        raise ConfigError(f"cannot create the sweep folder {out}: {os_error_text(exc)}; choose "
-                          "another --out") from None
+        raise ConfigError(f"cannot create the sweep folder {out}: {os_error_text(exc)}; choose another --out") from None
 
 
 def _cell(v):
@@ -418,8 +450,7 @@ def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
         cols.append("random_draw")
     if man["monte_carlo"]:
         cols.append("mc_draw")
-    cols += ["seed", "key", "diverged", "reason",
-             *(m for m in man["metrics"] if m not in FIXED_COLUMNS), *WALL_COLUMNS]
+    cols += ["seed", "key", "diverged", "reason", *(m for m in man["metrics"] if m not in FIXED_COLUMNS), *WALL_COLUMNS]
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
@@ -432,10 +463,14 @@ def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
         (out / "results.parquet").unlink(missing_ok=True)
     keys = {j["key"] for j in man["jobs"]}
     done = {r["key"] for r in rows}
-    status = {"rows_total": len(man["jobs"]), "rows_finished": len(rows),
-              "rollouts_total": len(keys), "rollouts_finished": len(done),
-              "diverged": sum(bool(r["diverged"]) for r in rows),
-              "complete": len(rows) == len(man["jobs"])}
+    status = {
+        "rows_total": len(man["jobs"]),
+        "rows_finished": len(rows),
+        "rollouts_total": len(keys),
+        "rollouts_finished": len(done),
+        "diverged": sum(bool(r["diverged"]) for r in rows),
+        "complete": len(rows) == len(man["jobs"]),
+    }
     _write_json(out / "status.json", status)
     return status
 
@@ -451,7 +486,8 @@ def _write_parquet(out: Path, cols: list[str], rows: list[dict]) -> None:
     for c in cols:
         vals = [_cell(r.get(c)) for r in rows]
         if any(isinstance(v, float) for v in vals) and all(
-                v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in vals):
+            v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in vals
+        ):
             vals = [None if v is None else float(v) for v in vals]
         data[c] = vals
     tmp = out / f"results.parquet.{os.getpid()}.tmp"
@@ -465,17 +501,28 @@ def _write_parquet(out: Path, cols: list[str], rows: list[dict]) -> None:
 
 # --- backends --------------------------------------------------------------------------------
 
-def _local(jobs: list[Job], *, out: Path, logs: bool, workers: int,
-           on_result: Callable[[Job, dict], None], on_error: Callable[[Job, BaseException], None]):
+
+def _local(
+    jobs: list[Job],
+    *,
+    out: Path,
+    logs: bool,
+    workers: int,
+    on_result: Callable[[Job, dict], None],
+    on_error: Callable[[Job, BaseException], None],
+):
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     method = _start_method()
     if method == "fork":  # the workers inherit the imports and the loaded compiled loop
         _warm_up(jobs[0].config)
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
-                             initializer=_worker_init,
-                             initargs=(None if method == "fork" else jobs[0].config, os.getpid()))
+    ex = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context(method),
+        initializer=_worker_init,
+        initargs=(None if method == "fork" else jobs[0].config, os.getpid()),
+    )
     pending: dict = {}
     todo = iter(jobs)
 
@@ -507,8 +554,15 @@ def _local(jobs: list[Job], *, out: Path, logs: bool, workers: int,
     ex.shutdown(wait=True)
 
 
-def _ray(jobs: list[Job], *, address: str | None, logs: bool, workers: int | None,
-         on_result: Callable[[Job, dict], None], on_error: Callable[[Job, BaseException], None]):
+def _ray(
+    jobs: list[Job],
+    *,
+    address: str | None,
+    logs: bool,
+    workers: int | None,
+    on_result: Callable[[Job, dict], None],
+    on_error: Callable[[Job, BaseException], None],
+):
     try:
         import ray
     except ImportError:
@@ -558,6 +612,7 @@ def _ray(jobs: list[Job], *, address: str | None, logs: bool, workers: int | Non
 
 # --- the sweep -------------------------------------------------------------------------------
 
+
 def _unique(jobs: Iterable[Job]) -> list[Job]:
     seen, out = set(), []
     for j in jobs:
@@ -567,9 +622,17 @@ def _unique(jobs: Iterable[Job]) -> list[Job]:
     return out
 
 
-def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str | None = None,
-              workers: int | None = None, progress: bool = True, out: str | Path | None = None,
-              stats: dict | None = None, study: str | None = None) -> Path:
+def run_sweep(
+    spec: Spec | str | Path,
+    *,
+    backend: str = "local",
+    address: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    out: str | Path | None = None,
+    stats: dict | None = None,
+    study: str | None = None,
+) -> Path:
     """Run every unfinished rollout of ``spec``; returns the path of results.csv.
 
     ``spec``: a :class:`Spec` or the path of a TOML spec. ``backend``: "local" (process pool
@@ -594,8 +657,18 @@ def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str |
     out = Path(out) if out is not None else spec.out
     claim_folder(out, spec, study=study)
     try:
-        return _run_in(out, spec, jobs, backend=backend, address=address, workers=workers,
-                       progress=progress, stats=stats, study=study, t_start=t_start)
+        return _run_in(
+            out,
+            spec,
+            jobs,
+            backend=backend,
+            address=address,
+            workers=workers,
+            progress=progress,
+            stats=stats,
+            study=study,
+            t_start=t_start,
+        )
     except OSError as exc:
         from umsnn_mj.errors import os_error_text
 
@@ -603,13 +676,16 @@ def run_sweep(spec: Spec | str | Path, *, backend: str = "local", address: str |
             raise
         done = (stats or {}).get("rows_finished")
         kept = f"; {done} rows kept" if done is not None else ""
-        raise SweepError(f"sweep {spec.name} stopped: {exc.filename or out}: {os_error_text(exc)}"
-                         f"{kept}; free space (or fix the folder) and rerun the same command to "
-                         "resume") from None
+        raise SweepError(
+            f"sweep {spec.name} stopped: {exc.filename or out}: {os_error_text(exc)}"
+            f"{kept}; free space (or fix the folder) and rerun the same command to "
+            "resume"
+        ) from None
 
 
-def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers, progress, stats,
-            study, t_start) -> Path:
+def _run_in(
+    out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers, progress, stats, study, t_start
+) -> Path:
     with _Lock(out):
         _clean_tmp(out)
         for p in out.glob("*.tmp"):  # results/status/manifest temporaries of a killed run
@@ -617,13 +693,13 @@ def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers
         manifest = _manifest(spec, jobs, study)
         try:
             same = json.loads((out / "manifest.json").read_text()) == json.loads(
-                json.dumps(manifest, sort_keys=True, allow_nan=False, default=str))
+                json.dumps(manifest, sort_keys=True, allow_nan=False, default=str)
+            )
         except (OSError, ValueError):
             same = False
         if not same:
             _write_json(out / "manifest.json", manifest)
-        counters = {"done": 0, "diverged": 0, "env_steps": 0, "sim_s": 0.0, "write_s": 0.0,
-                    "worker_s": 0.0}
+        counters = {"done": 0, "diverged": 0, "env_steps": 0, "sim_s": 0.0, "write_s": 0.0, "worker_s": 0.0}
         bar = None
         try:  # from here on, whatever stops the sweep, the table of the rows finished is written
             unique = _unique(jobs)
@@ -639,8 +715,15 @@ def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers
                 from umsnn_mj.progress import bar as progress_bar
 
                 tqdm.monitor_interval = 0  # no monitor thread: the pool may then fork (_start_method)
-                bar = progress_bar(total=len(unique), initial=n_skip, unit="rollout", dynamic_ncols=True,
-                                   desc=spec.name, smoothing=0.05, file=sys.stderr)
+                bar = progress_bar(
+                    total=len(unique),
+                    initial=n_skip,
+                    unit="rollout",
+                    dynamic_ncols=True,
+                    desc=spec.name,
+                    smoothing=0.05,
+                    file=sys.stderr,
+                )
             t_run = time.perf_counter()
 
             def on_result(job: Job, row: dict) -> None:
@@ -657,8 +740,11 @@ def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers
                 counters["worker_s"] += row["wall_time_s"]
                 if bar is not None:
                     el = time.perf_counter() - t_run
-                    bar.set_postfix(diverged=counters["diverged"],
-                                    steps_s=f"{counters['env_steps'] / max(el, 1e-9):.3g}", refresh=False)
+                    bar.set_postfix(
+                        diverged=counters["diverged"],
+                        steps_s=f"{counters['env_steps'] / max(el, 1e-9):.3g}",
+                        refresh=False,
+                    )
                     bar.update(1)
 
             def on_error(job: Job, exc: BaseException) -> None:
@@ -668,25 +754,33 @@ def _run_in(out: Path, spec: Spec, jobs: list[Job], *, backend, address, workers
 
             if todo:
                 if backend == "local":
-                    _local(todo, out=out, logs=spec.logs, workers=n_workers, on_result=on_result,
-                           on_error=on_error)
+                    _local(todo, out=out, logs=spec.logs, workers=n_workers, on_result=on_result, on_error=on_error)
                 else:
-                    _ray(todo, address=address, logs=spec.logs, workers=workers,
-                         on_result=on_result, on_error=on_error)
+                    _ray(todo, address=address, logs=spec.logs, workers=workers, on_result=on_result, on_error=on_error)
         except BaseException:
             _finish(out, bar, stats, counters, quiet=True)
             raise
         t_end = time.perf_counter()
         status = _finish(out, bar, stats, counters)
         if stats is not None:
-            stats.update(counters, skipped=n_skip, ran=len(todo), workers=n_workers,
-                         backend=backend, total_s=t_end - t_start, run_s=t_end - t_run,
-                         errors=len(errors), **status)
+            stats.update(
+                counters,
+                skipped=n_skip,
+                ran=len(todo),
+                workers=n_workers,
+                backend=backend,
+                total_s=t_end - t_start,
+                run_s=t_end - t_run,
+                errors=len(errors),
+                **status,
+            )
     if errors:
         job, exc = errors[0]
-        raise SweepError(f"{len(errors)} of {len(todo)} rollouts raised (first: rollout "
-                         f"{job.index}, variant {job.variant}, {job.params}: "
-                         f"{type(exc).__name__}: {exc})".replace("\n", " "))
+        raise SweepError(
+            f"{len(errors)} of {len(todo)} rollouts raised (first: rollout "
+            f"{job.index}, variant {job.variant}, {job.params}: "
+            f"{type(exc).__name__}: {exc})".replace("\n", " ")
+        )
     return out / "results.csv"
 
 
@@ -708,26 +802,41 @@ def _finish(out: Path, bar, stats, counters, *, quiet: bool = False) -> dict:
 
 # --- the CLI's functions ---------------------------------------------------------------------
 
-def sweep_cli(spec_path, *, backend: str = "local", address: str | None = None,
-              workers: int | None = None, plot: bool = False, out: str | None = None,
-              progress: bool = True, duration: float | None = None) -> int:
+
+def sweep_cli(
+    spec_path,
+    *,
+    backend: str = "local",
+    address: str | None = None,
+    workers: int | None = None,
+    plot: bool = False,
+    out: str | None = None,
+    progress: bool = True,
+    duration: float | None = None,
+) -> int:
     """``umsnn-mj sweep SPEC``: run it, print where the results are (and summarise with --plot)."""
     changes = {"duration": duration} if duration is not None else None
     spec = load_spec(spec_path, changes=changes)
     stats: dict = {}
     try:
-        path = run_sweep(spec, backend=backend, address=address, workers=workers,
-                         progress=progress, out=out, stats=stats)
+        path = run_sweep(
+            spec, backend=backend, address=address, workers=workers, progress=progress, out=out, stats=stats
+        )
     except KeyboardInterrupt as exc:
         from umsnn_mj.errors import signame_of
 
-        print(f"sweep {spec.name}: stopped by {signame_of(exc)} with "
-              f"{stats.get('rows_finished', '?')} of {stats.get('rows_total', '?')} rows finished; "
-              "rerun the same command to resume", file=sys.stderr)
+        print(
+            f"sweep {spec.name}: stopped by {signame_of(exc)} with "
+            f"{stats.get('rows_finished', '?')} of {stats.get('rows_total', '?')} rows finished; "
+            "rerun the same command to resume",
+            file=sys.stderr,
+        )
         raise
-    print(f"sweep {spec.name}: {stats['rows_finished']} rows ({stats['ran']} run, "
-          f"{stats['skipped']} already finished, {stats['diverged']} diverged) in "
-          f"{stats['total_s']:.1f} s -> {path}")
+    print(
+        f"sweep {spec.name}: {stats['rows_finished']} rows ({stats['ran']} run, "
+        f"{stats['skipped']} already finished, {stats['diverged']} diverged) in "
+        f"{stats['total_s']:.1f} s -> {path}"
+    )
     if plot:
         from umsnn_mj.studies.summary import summarize
 
@@ -748,6 +857,7 @@ def summarize_cli(out) -> int:
 
 # --- speed -----------------------------------------------------------------------------------
 
+
 def _pool_start(workers: int, plant: str) -> float:
     """Seconds for a pool of ``workers`` to be ready: spawn, imports, JIT load (_worker_init)."""
     import multiprocessing as mp
@@ -759,8 +869,14 @@ def _pool_start(workers: int, plant: str) -> float:
     return time.perf_counter() - t0
 
 
-def bench_sweep(n_rollouts: int | None = None, duration: float = 20.0, *, plant: str = "manipulator",
-                workers: int | None = None, verbose: bool = True) -> dict:
+def bench_sweep(
+    n_rollouts: int | None = None,
+    duration: float = 20.0,
+    *,
+    plant: str = "manipulator",
+    workers: int | None = None,
+    verbose: bool = True,
+) -> dict:
     """Env-steps per second of a sweep on all local cores vs one core, and the overhead.
 
     Runs ``n_rollouts`` (default 4 per core) distinct rollouts of ``duration`` s of the
@@ -778,8 +894,12 @@ def bench_sweep(n_rollouts: int | None = None, duration: float = 20.0, *, plant:
 
     nw = workers or os.cpu_count() or 1
     n = n_rollouts or 4 * nw
-    raw = {"name": "bench", "plant": plant, "duration": duration,
-           "grid": {"controller.K1": [2.0 + 1e-6 * i for i in range(n)]}}
+    raw = {
+        "name": "bench",
+        "plant": plant,
+        "duration": duration,
+        "grid": {"controller.K1": [2.0 + 1e-6 * i for i in range(n)]},
+    }
     spec = parse_spec(raw, source="bench")
     _warm_up(plant)  # this process first: both timings then start from the same warm parent
     res = {}
@@ -790,30 +910,46 @@ def bench_sweep(n_rollouts: int | None = None, duration: float = 20.0, *, plant:
             t0 = time.perf_counter()
             run_sweep(spec, workers=w, progress=False, out=tmp, stats=st)
             wall = time.perf_counter() - t0
-        res[w] = {"workers": w, "wall_s": wall, "pool_start_s": start, "env_steps": st["env_steps"],
-                  "steps_per_s": st["env_steps"] / wall,
-                  "steps_per_s_steady": st["env_steps"] / max(wall - start, 1e-9),
-                  "sim_s_per_rollout": st["sim_s"] / n,
-                  "overhead_s_per_rollout": (st["worker_s"] - st["sim_s"] + st["write_s"]) / n,
-                  "idle_s_per_rollout": (w * wall - st["worker_s"]) / n,
-                  "write_s_per_rollout": st["write_s"] / n}
+        res[w] = {
+            "workers": w,
+            "wall_s": wall,
+            "pool_start_s": start,
+            "env_steps": st["env_steps"],
+            "steps_per_s": st["env_steps"] / wall,
+            "steps_per_s_steady": st["env_steps"] / max(wall - start, 1e-9),
+            "sim_s_per_rollout": st["sim_s"] / n,
+            "overhead_s_per_rollout": (st["worker_s"] - st["sim_s"] + st["write_s"]) / n,
+            "idle_s_per_rollout": (w * wall - st["worker_s"]) / n,
+            "write_s_per_rollout": st["write_s"] / n,
+        }
     one, all_ = res[1], res[nw]
-    out = {"plant": plant, "n_rollouts": n, "duration": duration, "workers": nw,
-           "one_core": one, "all_cores": all_,
-           "speedup": all_["steps_per_s"] / one["steps_per_s"],
-           "speedup_steady": all_["steps_per_s_steady"] / one["steps_per_s_steady"]}
+    out = {
+        "plant": plant,
+        "n_rollouts": n,
+        "duration": duration,
+        "workers": nw,
+        "one_core": one,
+        "all_cores": all_,
+        "speedup": all_["steps_per_s"] / one["steps_per_s"],
+        "speedup_steady": all_["steps_per_s_steady"] / one["steps_per_s_steady"],
+    }
     out["overhead_pct_of_rollout"] = 100 * all_["overhead_s_per_rollout"] / all_["sim_s_per_rollout"]
     if verbose:
-        print(f"sweep bench: {n} x {duration:g} s {plant} rollouts "
-              f"({one['sim_s_per_rollout']:.2f} s each in simulate())")
+        print(
+            f"sweep bench: {n} x {duration:g} s {plant} rollouts ({one['sim_s_per_rollout']:.2f} s each in simulate())"
+        )
         for r in (one, all_):
-            print(f"  {r['workers']:>2} worker(s): {r['wall_s']:6.2f} s wall, "
-                  f"{r['steps_per_s']:9.0f} env-steps/s ({r['steps_per_s_steady']:.0f} without the "
-                  f"{r['pool_start_s']:.2f} s pool start), overhead "
-                  f"{r['overhead_s_per_rollout'] * 1e3:.1f} ms/rollout (row write "
-                  f"{r['write_s_per_rollout'] * 1e3:.2f} ms), idle {r['idle_s_per_rollout'] * 1e3:.0f} "
-                  "ms/rollout")
-        print(f"  speed-up {nw} cores / 1 core: {out['speedup']:.2f}x, {out['speedup_steady']:.2f}x "
-              f"without pool start (target >= 1.8x on 2 cores); per-rollout overhead "
-              f"{out['overhead_pct_of_rollout']:.1f} % of a rollout (target < 5 % of a 60 s one)")
+            print(
+                f"  {r['workers']:>2} worker(s): {r['wall_s']:6.2f} s wall, "
+                f"{r['steps_per_s']:9.0f} env-steps/s ({r['steps_per_s_steady']:.0f} without the "
+                f"{r['pool_start_s']:.2f} s pool start), overhead "
+                f"{r['overhead_s_per_rollout'] * 1e3:.1f} ms/rollout (row write "
+                f"{r['write_s_per_rollout'] * 1e3:.2f} ms), idle {r['idle_s_per_rollout'] * 1e3:.0f} "
+                "ms/rollout"
+            )
+        print(
+            f"  speed-up {nw} cores / 1 core: {out['speedup']:.2f}x, {out['speedup_steady']:.2f}x "
+            f"without pool start (target >= 1.8x on 2 cores); per-rollout overhead "
+            f"{out['overhead_pct_of_rollout']:.1f} % of a rollout (target < 5 % of a 60 s one)"
+        )
     return out

@@ -14,9 +14,9 @@ metadata so the same log gives the same files.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -106,51 +106,109 @@ def figure_specs(plant: str) -> tuple[FigureSpec, ...]:
 def _arm_figures() -> tuple[FigureSpec, ...]:
     """The paper's Fig. 3-7 (Sec. 4.1)."""
     return (
-            FigureSpec(3, "fig03_tracking", "Trajectory tracking performance", (
-                _Panel("$q_1$ (rad)", (_Series("$q_{1d}$ reference", _field("/reference", "q_d", 0), True),
-                                       _Series("$q_1$", _field("/state", "q", 0)))),
-                _Panel("$q_2$ (rad)", (_Series("$q_{2d}$ reference", _field("/reference", "q_d", 1), True),
-                                       _Series("$q_2$", _field("/state", "q", 1)))),
-            )),
-            FigureSpec(4, "fig04_tracking_error", "Trajectory tracking error", (
+        FigureSpec(
+            3,
+            "fig03_tracking",
+            "Trajectory tracking performance",
+            (
+                _Panel(
+                    "$q_1$ (rad)",
+                    (
+                        _Series("$q_{1d}$ reference", _field("/reference", "q_d", 0), True),
+                        _Series("$q_1$", _field("/state", "q", 0)),
+                    ),
+                ),
+                _Panel(
+                    "$q_2$ (rad)",
+                    (
+                        _Series("$q_{2d}$ reference", _field("/reference", "q_d", 1), True),
+                        _Series("$q_2$", _field("/state", "q", 1)),
+                    ),
+                ),
+            ),
+        ),
+        FigureSpec(
+            4,
+            "fig04_tracking_error",
+            "Trajectory tracking error",
+            (
                 _Panel(r"$\tilde q_1$ (rad)", (_Series(r"$\tilde q_1$", _tracking_error(0)),)),
                 _Panel(r"$\tilde q_2$ (rad)", (_Series(r"$\tilde q_2$", _tracking_error(1)),)),
-            )),
-            FigureSpec(5, "fig05_torque", "Control input torque", (
-                _Panel(r"$\tau$ (N m)", (_Series(r"$\tau$", _field("/control", "tau")),)),
-            )),
-            FigureSpec(6, "fig06_chi", r"$\chi(z)$ and $\hat\chi(z)$", (
-                _Panel(r"$\chi$, $\hat\chi$ (N m)", (
-                    _Series(r"$\chi(z)$", _field("/nn", "chi"), True),
-                    _Series(r"$\hat\chi(z)$", _field("/nn", "chi_hat")))),
-            )),
-            FigureSpec(7, "fig07_nn_error", "NN approximation error", (
-                _Panel(r"$\chi - \hat\chi$ (N m)", (_Series(r"$\chi - \hat\chi$", _nn_error),)),
-            )),
-        )
-
+            ),
+        ),
+        FigureSpec(
+            5,
+            "fig05_torque",
+            "Control input torque",
+            (_Panel(r"$\tau$ (N m)", (_Series(r"$\tau$", _field("/control", "tau")),)),),
+        ),
+        FigureSpec(
+            6,
+            "fig06_chi",
+            r"$\chi(z)$ and $\hat\chi(z)$",
+            (
+                _Panel(
+                    r"$\chi$, $\hat\chi$ (N m)",
+                    (
+                        _Series(r"$\chi(z)$", _field("/nn", "chi"), True),
+                        _Series(r"$\hat\chi(z)$", _field("/nn", "chi_hat")),
+                    ),
+                ),
+            ),
+        ),
+        FigureSpec(
+            7,
+            "fig07_nn_error",
+            "NN approximation error",
+            (_Panel(r"$\chi - \hat\chi$ (N m)", (_Series(r"$\chi - \hat\chi$", _nn_error),)),),
+        ),
+    )
 
 
 def _cart_figures() -> tuple[FigureSpec, ...]:
     """The paper's Fig. 9-12 (Sec. 4.2)."""
     return (
-            FigureSpec(9, "fig09_tracking", "Trajectory tracking performance", (
-                _Panel(r"$\theta$ (rad)", (
-                    _Series(r"$\theta_d$ reference", _field("/reference", "q_d", 0), True),
-                    _Series(r"$\theta$", _field("/state", "q", 0)))),
-            )),
-            FigureSpec(10, "fig10_tracking_error", "Trajectory tracking error", (
-                _Panel(r"$\tilde\theta$ (rad)", (_Series(r"$\tilde\theta$", _tracking_error(0)),)),
-            )),
-            FigureSpec(11, "fig11_cart_position", "Performance of the vibro-driven system", (
-                _Panel("$x$ (cm)", (
-                    _Series("$x_d$ reference", _field("/reference", "q_d", 1, scale=100.0), True),
-                    _Series("$x$ cart", _field("/state", "q", 1, scale=100.0)))),
-            )),
-            FigureSpec(12, "fig12_torque", "Control torque", (
-                _Panel(r"$\tau$ (N m)", (_Series(r"$\tau$", _field("/control", "tau")),)),
-            )),
-        )
+        FigureSpec(
+            9,
+            "fig09_tracking",
+            "Trajectory tracking performance",
+            (
+                _Panel(
+                    r"$\theta$ (rad)",
+                    (
+                        _Series(r"$\theta_d$ reference", _field("/reference", "q_d", 0), True),
+                        _Series(r"$\theta$", _field("/state", "q", 0)),
+                    ),
+                ),
+            ),
+        ),
+        FigureSpec(
+            10,
+            "fig10_tracking_error",
+            "Trajectory tracking error",
+            (_Panel(r"$\tilde\theta$ (rad)", (_Series(r"$\tilde\theta$", _tracking_error(0)),)),),
+        ),
+        FigureSpec(
+            11,
+            "fig11_cart_position",
+            "Performance of the vibro-driven system",
+            (
+                _Panel(
+                    "$x$ (cm)",
+                    (
+                        _Series("$x_d$ reference", _field("/reference", "q_d", 1, scale=100.0), True),
+                        _Series("$x$ cart", _field("/state", "q", 1, scale=100.0)),
+                    ),
+                ),
+            ),
+        ),
+        FigureSpec(
+            12,
+            "fig12_torque",
+            "Control torque",
+            (_Panel(r"$\tau$ (N m)", (_Series(r"$\tau$", _field("/control", "tau")),)),),
+        ),
+    )
 
 
 _FIGURES = {"manipulator": _arm_figures, "vibro-cart": _cart_figures}  # the paper's, per plant
@@ -162,11 +220,12 @@ def _labels(logs: Sequence[RunLog], labels: Sequence[str] | None) -> list[str]:
         if len(labels) != len(logs):
             raise ConfigError(f"labels: {len(labels)} given for {len(logs)} logs")
         return labels
-    out = [str(log.config.get("preset") or Path(str(log.path)).parent.name or f"run {i + 1}")
-           for i, log in enumerate(logs)]
+    out = [
+        str(log.config.get("preset") or Path(str(log.path)).parent.name or f"run {i + 1}") for i, log in enumerate(logs)
+    ]
     for i, lab in enumerate(out):  # make repeated presets distinguishable
         if out.count(lab) > 1:
-            out[i] = f"{lab} #{out[:i + 1].count(lab)}"
+            out[i] = f"{lab} #{out[: i + 1].count(lab)}"
     return out
 
 
@@ -182,14 +241,20 @@ def _check_plants(logs: Sequence[RunLog]) -> str:
         plants.append(log.plant)
     if len(set(plants)) > 1:
         mix = ", ".join(f"{lg.path} is {p}" for lg, p in zip(logs, plants))
-        raise LogError(f"cannot overlay logs of different plants in one figure ({mix}): "
-                       "plot each plant's logs separately")
+        raise LogError(
+            f"cannot overlay logs of different plants in one figure ({mix}): plot each plant's logs separately"
+        )
     return plants[0]
 
 
 def _same(a, b) -> bool:
-    return (a is not None and b is not None and a[1].shape == b[1].shape
-            and np.allclose(a[0], b[0]) and np.allclose(a[1], b[1], equal_nan=True))
+    return (
+        a is not None
+        and b is not None
+        and a[1].shape == b[1].shape
+        and np.allclose(a[0], b[0])
+        and np.allclose(a[1], b[1], equal_nan=True)
+    )
 
 
 # ---------------------------------------------------------------------------- decimation
@@ -247,8 +312,11 @@ class Envelope:
         if not len(t):
             return
         span = self.t1 - self.t0
-        col = np.zeros(len(t), np.int64) if span <= 0 else np.clip(
-            ((t - self.t0) / span * self.columns).astype(np.int64), 0, self.columns - 1)
+        col = (
+            np.zeros(len(t), np.int64)
+            if span <= 0
+            else np.clip(((t - self.t0) / span * self.columns).astype(np.int64), 0, self.columns - 1)
+        )
         if len(col) > 1 and np.any(col[1:] < col[:-1]):  # not in time order: group the columns
             order = np.argsort(col, kind="stable")
             t, y, col = t[order], y[order], col[order]
@@ -310,8 +378,9 @@ def _curves_of_log(log: RunLog, specs, *, columns: int = COLUMNS, max_points: in
     return _curves_of_pieces([log], specs, t0, t1, columns=columns, max_points=max_points)
 
 
-def _curves_of_file(path, specs, *, start=None, end=None, columns: int = COLUMNS,
-                    max_points: int = MAX_POINTS) -> tuple[RunLog, dict]:
+def _curves_of_file(
+    path, specs, *, start=None, end=None, columns: int = COLUMNS, max_points: int = MAX_POINTS
+) -> tuple[RunLog, dict]:
     """Stream the log at ``path`` (window ``[start, end]``) into the curves of ``specs``.
 
     Returns a RunLog holding the log's metadata (no samples) and the curves.
@@ -319,8 +388,7 @@ def _curves_of_file(path, specs, *, start=None, end=None, columns: int = COLUMNS
     from umsnn_mj.log.reader import _empty_like, open_log
 
     with open_log(path) as lf:
-        meta = RunLog(path=lf.path, topics={}, config=lf.config, status=lf.status,
-                      attachments={}, complete=lf.complete)
+        meta = RunLog(path=lf.path, topics={}, config=lf.config, status=lf.status, attachments={}, complete=lf.complete)
         if specs is None:
             specs = figure_specs(_check_plants([meta]))
         topics = [tp for tp in lf.topic_names() if tp in _PLOTTED_TOPICS]
@@ -334,11 +402,9 @@ def _curves_of_file(path, specs, *, start=None, end=None, columns: int = COLUMNS
                 n += 1
                 yield RunLog(path=lf.path, topics=piece, config=meta.config)
             if not n:
-                yield RunLog(path=lf.path, topics={tp: _empty_like(tp) for tp in topics},
-                             config=meta.config)
+                yield RunLog(path=lf.path, topics={tp: _empty_like(tp) for tp in topics}, config=meta.config)
 
-        curves = _curves_of_pieces(pieces(), specs, t0, max(t1, t0), columns=columns,
-                                   max_points=max_points)
+        curves = _curves_of_pieces(pieces(), specs, t0, max(t1, t0), columns=columns, max_points=max_points)
         meta.complete = lf.complete
     return meta, curves
 
@@ -365,8 +431,7 @@ def _draw(spec: FigureSpec, curves: Sequence[dict], labels: list[str], plant: st
                     style = REF_STYLE if s.reference else ACT_STYLE
                     name = s.name
                 else:
-                    style = dict(color=f"C{i % 10}", linewidth=1.3,
-                                 linestyle=":" if s.reference else "-")
+                    style = dict(color=f"C{i % 10}", linewidth=1.3, linestyle=":" if s.reference else "-")
                     name = f"{s.name}, {lab}"
                 ax.plot(g[0], g[1], label=name, **style)
                 drawn = True
@@ -407,8 +472,9 @@ def _write(plant: str, curves: list[dict], names: list[str], out_dir, formats) -
     return written
 
 
-def plot_logs(logs: Sequence[RunLog], out_dir, *, formats: Sequence[str] = ("png", "pdf"),
-              labels: Sequence[str] | None = None) -> list[Path]:
+def plot_logs(
+    logs: Sequence[RunLog], out_dir, *, formats: Sequence[str] = ("png", "pdf"), labels: Sequence[str] | None = None
+) -> list[Path]:
     """Write the paper's figures for ``logs`` (all of one plant) into ``out_dir``.
 
     Returns the written files, e.g. ``fig03_tracking.png``, in figure order. A
@@ -426,9 +492,15 @@ def plot_logs(logs: Sequence[RunLog], out_dir, *, formats: Sequence[str] = ("png
     return _write(plant, [_curves_of_log(log, specs) for log in logs], names, out_dir, formats)
 
 
-def plot_files(paths: Sequence, out_dir, *, formats: Sequence[str] = ("png", "pdf"),
-               labels: Sequence[str] | None = None, start: float | None = None,
-               end: float | None = None) -> list[Path]:
+def plot_files(
+    paths: Sequence,
+    out_dir,
+    *,
+    formats: Sequence[str] = ("png", "pdf"),
+    labels: Sequence[str] | None = None,
+    start: float | None = None,
+    end: float | None = None,
+) -> list[Path]:
     """:func:`plot_logs` on the logs at ``paths``, streamed: memory independent of their length.
 
     Each log is read piece by piece (:meth:`umsnn_mj.log.LogFile.iter_chunks`, only the

@@ -37,12 +37,7 @@ INSTALL_HINT = (
     "libegl1 libosmesa6; Fedora: mesa-libEGL mesa-libOSMesa), or set MUJOCO_GL"
 )
 
-_PROBE_CODE = (
-    "import mujoco\n"
-    "ctx = mujoco.GLContext(1, 1)\n"
-    "ctx.make_current()\n"
-    "ctx.free()\n"
-)
+_PROBE_CODE = "import mujoco\nctx = mujoco.GLContext(1, 1)\nctx.make_current()\nctx.free()\n"
 
 _chosen: str | None = None
 
@@ -66,8 +61,13 @@ def _probe(name: str, timeout: float = 60.0) -> bool:
     env = dict(os.environ, MUJOCO_GL=name)
     env.pop("PYOPENGL_PLATFORM", None)
     try:
-        res = subprocess.run([sys.executable, "-c", _PROBE_CODE], env=env, timeout=timeout,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        res = subprocess.run(
+            [sys.executable, "-c", _PROBE_CODE],
+            env=env,
+            timeout=timeout,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return False
     return res.returncode == 0
@@ -154,8 +154,7 @@ def import_mujoco():
     except Exception as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise GLBackendError(
-            f"import mujoco failed with MUJOCO_GL={backend!r} ({type(exc).__name__}: {first}); "
-            + INSTALL_HINT
+            f"import mujoco failed with MUJOCO_GL={backend!r} ({type(exc).__name__}: {first}); " + INSTALL_HINT
         ) from None
     return mujoco
 
@@ -173,8 +172,8 @@ def make_renderer(model, *, height: int, width: int):
         if "framebuffer is not complete" in first.lower():  # the GL works; the size does not
             raise UmsnnError(
                 f"a {width} x {height} frame is larger than this OpenGL's offscreen framebuffer "
-                f"allows ({first}); use a smaller --width/--height (e.g. 1920 x 1080)") from None
+                f"allows ({first}); use a smaller --width/--height (e.g. 1920 x 1080)"
+            ) from None
         raise GLBackendError(
-            f"cannot create an OpenGL context with MUJOCO_GL={backend or 'default'!r} ({first}); "
-            + INSTALL_HINT
+            f"cannot create an OpenGL context with MUJOCO_GL={backend or 'default'!r} ({first}); " + INSTALL_HINT
         ) from None

@@ -53,8 +53,7 @@ _GRID = {
 
 
 def _series(path: str, label: str, color: str) -> dict:
-    return {"value": path, "enabled": True, "timestampMethod": "receiveTime",
-            "label": label, "color": color}
+    return {"value": path, "enabled": True, "timestampMethod": "receiveTime", "label": label, "color": color}
 
 
 def _plot(title: str, series: list[dict], y_label: str | None = None) -> dict:
@@ -78,8 +77,7 @@ def _plot(title: str, series: list[dict], y_label: str | None = None) -> dict:
 def _ghost_frames(plant: str) -> list[str]:
     """The reference ghost's frames (``ref/<body>``) of the plant's default model."""
     model = get_plant(plant).load_model()
-    return [REF_PREFIX + model.body(b).name for b in range(1, model.nbody)
-            if int(model.body_weldid[b]) != 0]
+    return [REF_PREFIX + model.body(b).name for b in range(1, model.nbody) if int(model.body_weldid[b]) != 0]
 
 
 def _three_d(plant: str) -> dict:
@@ -91,22 +89,37 @@ def _three_d(plant: str) -> dict:
         "followTf": WORLD_FRAME,
         "followMode": "follow-pose",
         "cameraState": {
-            "perspective": True, "distance": cam["distance"], "phi": cam["phi"], "thetaOffset": 0.0,
-            "targetOffset": cam["targetOffset"], "target": [0, 0, 0],
-            "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01, "far": 500,
+            "perspective": True,
+            "distance": cam["distance"],
+            "phi": cam["phi"],
+            "thetaOffset": 0.0,
+            "targetOffset": cam["targetOffset"],
+            "target": [0, 0, 0],
+            "targetOrientation": [0, 0, 0, 1],
+            "fovy": 45,
+            "near": 0.01,
+            "far": 500,
         },
         # frame axes without labels, sized to the plant (the app's key was axisScale, is
         # axisSize in the SDK's layout schema 0.62: both given); the ghost's frames hidden
-        "scene": {"enableStats": False,
-                  "transforms": {"showLabel": False, "axisScale": axis, "axisSize": axis}},
+        "scene": {"enableStats": False, "transforms": {"showLabel": False, "axisScale": axis, "axisSize": axis}},
         "transforms": {f"frame:{f}": {"visible": False} for f in _ghost_frames(plant)},
         "topics": {SCENE_TOPIC: {"visible": True}, REFERENCE_SCENE_TOPIC: {"visible": True}},
         "layers": {
             "grid": {
-                "visible": True, "frameLocked": True, "label": "Grid", "instanceId": "grid",
-                "layerId": "foxglove.Grid", "frameId": WORLD_FRAME, "size": grid["size"],
-                "divisions": grid["divisions"], "lineWidth": 1, "color": "#ffffff30",
-                "position": grid["position"], "rotation": [0, 0, 0], "order": 1,
+                "visible": True,
+                "frameLocked": True,
+                "label": "Grid",
+                "instanceId": "grid",
+                "layerId": "foxglove.Grid",
+                "frameId": WORLD_FRAME,
+                "size": grid["size"],
+                "divisions": grid["divisions"],
+                "lineWidth": 1,
+                "color": "#ffffff30",
+                "position": grid["position"],
+                "rotation": [0, 0, 0],
+                "order": 1,
             },
         },
     }
@@ -116,8 +129,7 @@ def _column(ids: list[str]) -> dict | str:
     """A column of panels of equal height (a mosaic tree)."""
     if len(ids) == 1:
         return ids[0]
-    return {"first": ids[0], "second": _column(ids[1:]), "direction": "column",
-            "splitPercentage": 100.0 / len(ids)}
+    return {"first": ids[0], "second": _column(ids[1:]), "direction": "column", "splitPercentage": 100.0 / len(ids)}
 
 
 def layout(plant: str) -> dict:
@@ -125,36 +137,54 @@ def layout(plant: str) -> dict:
     p = get_plant(plant)
     (lc, ln), (uc, un) = p.labels, p.units
     plots = {
-        "Plot!q_c": _plot(f"{lc} against its reference", [
-            _series("/state.q[0]", lc, MEASURED),
-            _series("/reference.q_d[0]", f"{lc}_d", REFERENCE)], uc),
-        "Plot!q_n": _plot(f"{ln} against its reference", [
-            _series("/state.q[1]", ln, MEASURED),
-            _series("/reference.q_d[1]", f"{ln}_d", REFERENCE)], un),
-        "Plot!errors": _plot("tracking errors q_tilde = q - q_d", [
-            _series("/errors.q_tilde[0]", f"{lc} error ({uc})", MEASURED),
-            _series("/errors.q_tilde[1]", f"{ln} error ({un})", OTHERS[0])]),
-        "Plot!tau": _plot("torque tau = tau_c + tau_n; xi (eq 40c, inside tau_c)", [
-            _series("/control.tau", "tau", MEASURED),
-            _series("/control.tau_c", "tau_c", OTHERS[0]),
-            _series("/control.tau_n", "tau_n", OTHERS[1]),
-            _series("/control.xi", "xi", OTHERS[2])], "N m"),
-        "Plot!chi": _plot("chi against its NN estimate chi_hat", [
-            _series("/nn.chi", "chi", MEASURED),
-            _series("/nn.chi_hat", "chi_hat", REFERENCE)]),
+        "Plot!q_c": _plot(
+            f"{lc} against its reference",
+            [_series("/state.q[0]", lc, MEASURED), _series("/reference.q_d[0]", f"{lc}_d", REFERENCE)],
+            uc,
+        ),
+        "Plot!q_n": _plot(
+            f"{ln} against its reference",
+            [_series("/state.q[1]", ln, MEASURED), _series("/reference.q_d[1]", f"{ln}_d", REFERENCE)],
+            un,
+        ),
+        "Plot!errors": _plot(
+            "tracking errors q_tilde = q - q_d",
+            [
+                _series("/errors.q_tilde[0]", f"{lc} error ({uc})", MEASURED),
+                _series("/errors.q_tilde[1]", f"{ln} error ({un})", OTHERS[0]),
+            ],
+        ),
+        "Plot!tau": _plot(
+            "torque tau = tau_c + tau_n; xi (eq 40c, inside tau_c)",
+            [
+                _series("/control.tau", "tau", MEASURED),
+                _series("/control.tau_c", "tau_c", OTHERS[0]),
+                _series("/control.tau_n", "tau_n", OTHERS[1]),
+                _series("/control.xi", "xi", OTHERS[2]),
+            ],
+            "N m",
+        ),
+        "Plot!chi": _plot(
+            "chi against its NN estimate chi_hat",
+            [_series("/nn.chi", "chi", MEASURED), _series("/nn.chi_hat", "chi_hat", REFERENCE)],
+        ),
         "Plot!eta": _plot("eta (adaptation)", [_series("/adaptation.eta", "eta", MEASURED)]),
     }
     config = {"3D!scene": _three_d(p.name), **plots}
     ids = list(plots)
     mosaic = {
         "first": "3D!scene",
-        "second": {"first": _column(ids[:3]), "second": _column(ids[3:]), "direction": "row",
-                   "splitPercentage": 50},
+        "second": {"first": _column(ids[:3]), "second": _column(ids[3:]), "direction": "row", "splitPercentage": 50},
         "direction": "row",
         "splitPercentage": 40,
     }
-    return {"configById": config, "globalVariables": {}, "userNodes": {},
-            "playbackConfig": {"speed": 1.0}, "layout": mosaic}
+    return {
+        "configById": config,
+        "globalVariables": {},
+        "userNodes": {},
+        "playbackConfig": {"speed": 1.0},
+        "layout": mosaic,
+    }
 
 
 def write_layout(path: str | os.PathLike, plant: str) -> Path:

@@ -18,8 +18,9 @@ FRAMES = {"manipulator": 9.0, "vibro-cart": 5.45}  # s: the arm mid-swing; the c
 CAMERAS = {"manipulator": "oblique", "vibro-cart": "follow"}
 
 
-def make_pictures(out: str | Path = "docs/images", *, width: int = 640, height: int = 480,
-                  progress: bool = False) -> list[Path]:
+def make_pictures(
+    out: str | Path = "docs/images", *, width: int = 640, height: int = 480, progress: bool = False
+) -> list[Path]:
     import imageio.v3 as iio
     import numpy as np
 
@@ -27,7 +28,7 @@ def make_pictures(out: str | Path = "docs/images", *, width: int = 640, height: 
     from umsnn_mj.plants import get_plant
     from umsnn_mj.sim.run import resolve_config, run_to_dir
     from umsnn_mj.viz.figures import plot_logs
-    from umsnn_mj.viz.video import LogScene, _overlay_lines, _Overlay, _streams
+    from umsnn_mj.viz.video import LogScene, _Overlay, _overlay_lines, _streams
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -44,8 +45,7 @@ def make_pictures(out: str | Path = "docs/images", *, width: int = 640, height: 
             try:
                 scene.set_start(s.q0)
                 frame = scene.render(s.q[k], None if s.q_d is None else s.q_d[k]).copy()
-                _Overlay(width, height).draw(frame, _overlay_lines(plant, "default", k, s, s.q[k],
-                                                                   scene.plant.labels))
+                _Overlay(width, height).draw(frame, _overlay_lines(plant, "default", k, s, s.q[k], scene.plant.labels))
             finally:
                 scene.close()
             path = out / f"{plant}.png"

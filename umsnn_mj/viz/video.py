@@ -52,9 +52,18 @@ START_RGBA = (0.95, 0.15, 0.15, 1.0)  # cart start marker
 
 # Fixed, deterministic encoder settings (same frames -> same bytes).
 X264_PARAMS = [
-    "-preset", "veryfast", "-crf", "23",
-    "-movflags", "+faststart",
-    "-fflags", "+bitexact", "-flags:v", "+bitexact", "-map_metadata", "-1",
+    "-preset",
+    "veryfast",
+    "-crf",
+    "23",
+    "-movflags",
+    "+faststart",
+    "-fflags",
+    "+bitexact",
+    "-flags:v",
+    "+bitexact",
+    "-map_metadata",
+    "-1",
 ]
 
 _EPS_T = 1e-9  # s: frame time k/fps counts as reached by a sample logged at k/fps - 1e-9
@@ -63,6 +72,7 @@ _EPS_T = 1e-9  # s: frame time k/fps counts as reached by a sample logged at k/f
 # ---------------------------------------------------------------------------
 # frame timing
 # ---------------------------------------------------------------------------
+
 
 def frame_count(duration: float, fps: float) -> int:
     """floor(duration * fps) + 1 frames: t = 0, 1/fps, ..., up to and including the end."""
@@ -94,6 +104,7 @@ def _ffill(a: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # the scene
 # ---------------------------------------------------------------------------
+
 
 def _topic(log: RunLog, topic: str, field: str) -> tuple[np.ndarray, np.ndarray] | None:
     rec = log.topics.get(topic)
@@ -173,8 +184,7 @@ def cheap_texture_filter(renderer) -> bool:
             if int(ctx.textureType[i]) != 0:  # mjTEXTURE_2D only
                 continue
             GL.glBindTexture(GL.GL_TEXTURE_2D, int(ctx.texture[i]))
-            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER,
-                               GL.GL_LINEAR_MIPMAP_NEAREST)
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_NEAREST)
         GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
     except Exception:
         return False
@@ -184,8 +194,9 @@ def cheap_texture_filter(renderer) -> bool:
 class LogScene:
     """A model, two MjData (plant and reference ghost) and a Renderer for one log."""
 
-    def __init__(self, log: RunLog, *, width: int, height: int, camera: str | None = None,
-                 fast: bool = True, ghost: bool = True):
+    def __init__(
+        self, log: RunLog, *, width: int, height: int, camera: str | None = None, fast: bool = True, ghost: bool = True
+    ):
         mujoco = import_mujoco()
         self._mj = mujoco
         self.log = log
@@ -231,8 +242,7 @@ class LogScene:
         if self.ghost_data is not None and q_d is not None:
             self.set_q(self.ghost_data, q_d)
             n0 = scene.ngeom
-            mj.mjv_addGeoms(self.model, self.ghost_data, self._ghost_opt, self._pert,
-                            mj.mjtCatBit.mjCAT_DYNAMIC, scene)
+            mj.mjv_addGeoms(self.model, self.ghost_data, self._ghost_opt, self._pert, mj.mjtCatBit.mjCAT_DYNAMIC, scene)
             for i in range(n0, scene.ngeom):
                 g = scene.geoms[i]
                 g.rgba[:] = GHOST_RGBA
@@ -255,8 +265,14 @@ class LogScene:
         for gtype, size, pos in marks:
             if scene.ngeom >= scene.maxgeom:
                 return
-            mj.mjv_initGeom(scene.geoms[scene.ngeom], gtype, np.array(size, float),
-                            np.array(pos, float), np.eye(3).ravel(), np.array(START_RGBA, np.float32))
+            mj.mjv_initGeom(
+                scene.geoms[scene.ngeom],
+                gtype,
+                np.array(size, float),
+                np.array(pos, float),
+                np.eye(3).ravel(),
+                np.array(START_RGBA, np.float32),
+            )
             scene.ngeom += 1
 
     def close(self) -> None:
@@ -266,6 +282,7 @@ class LogScene:
 # ---------------------------------------------------------------------------
 # overlay text
 # ---------------------------------------------------------------------------
+
 
 class _Overlay:
     """Text in a darkened box at the top left of the frame.
@@ -314,7 +331,7 @@ class _Overlay:
                 if gw <= 0:
                     break
                 if gh > 0 and ch != " ":
-                    np.maximum(m[y:y + gh, xi:xi + gw], g[:gh, :gw], out=m[y:y + gh, xi:xi + gw])
+                    np.maximum(m[y : y + gh, xi : xi + gw], g[:gh, :gw], out=m[y : y + gh, xi : xi + gw])
                 x += adv
         return m
 
@@ -334,6 +351,7 @@ def _fmt(v: float, nd: int = 3) -> str:
 # the encoder
 # ---------------------------------------------------------------------------
 
+
 class _Encoder:
     """x264 through imageio-ffmpeg, to ``<stem>.partial<suffix>``, renamed by :meth:`finish`.
 
@@ -350,8 +368,14 @@ class _Encoder:
         self.out_path = out_path
         self.tmp = out_path.with_name(out_path.stem + ".partial" + out_path.suffix)
         self._gen = imageio_ffmpeg.write_frames(
-            str(self.tmp), (width, height), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-            quality=None, macro_block_size=2, ffmpeg_log_level="error",
+            str(self.tmp),
+            (width, height),
+            fps=fps,
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            quality=None,
+            macro_block_size=2,
+            ffmpeg_log_level="error",
             output_params=list(X264_PARAMS),
         )
         self._gen.send(None)
@@ -420,6 +444,7 @@ def _check_size(width: int, height: int) -> None:
 # entry points
 # ---------------------------------------------------------------------------
 
+
 def _check_speed(speed: float) -> float:
     try:
         v = float(speed)
@@ -430,8 +455,15 @@ def _check_speed(speed: float) -> float:
     return v
 
 
-def frame_times(t_first: float, t_last: float, *, fps: float, speed: float = 1.0,
-                start: float | None = None, end: float | None = None) -> np.ndarray:
+def frame_times(
+    t_first: float,
+    t_last: float,
+    *,
+    fps: float,
+    speed: float = 1.0,
+    start: float | None = None,
+    end: float | None = None,
+) -> np.ndarray:
     """Simulated times of the video's frames: ``a + k * speed / fps`` for k = 0 .. n - 1.
 
     ``[a, b]`` is the window ``[start, end]`` (default: the first and last ``/state``
@@ -533,8 +565,9 @@ def _frame_values(pieces, t_frames: np.ndarray, have: set[str]):
             yield k + i, {key: v[i] for key, v in vals.items()}
 
 
-def _overlay_lines(plant_name: str, preset: str, t: float, f: dict, q0: np.ndarray,
-                   labels: tuple[str, str]) -> list[str]:
+def _overlay_lines(
+    plant_name: str, preset: str, t: float, f: dict, q0: np.ndarray, labels: tuple[str, str]
+) -> list[str]:
     lines = [f"t = {t:6.2f} s   {preset}"]
     err = f.get("err")
     if err is None and "q_raw" in f and "qd_raw" in f:
@@ -576,26 +609,41 @@ def _plan_of_log(log: RunLog, fps: float, speed: float = 1.0, start=None, end=No
     t_s, q = state
     t_frames = frame_times(float(t_s[0]), float(t_s[-1]), fps=fps, speed=speed, start=start, end=end)
     have = {tp for tp in _FRAME_TOPICS if _topic(log, tp, "t") is not None}
-    return _Plan(meta=log, t_frames=t_frames, q0=_ffill(q[:1])[0], have=have,
-                 pieces=lambda: [log.topics])
+    return _Plan(meta=log, t_frames=t_frames, q0=_ffill(q[:1])[0], have=have, pieces=lambda: [log.topics])
 
 
-def render_frames(log: RunLog, *, fps: float = 30, width: int = 640, height: int = 480,
-                  camera: str | None = None, fast: bool = True, ghost: bool = True,
-                  overlay: bool = True, speed: float = 1.0, start: float | None = None,
-                  end: float | None = None):
+def render_frames(
+    log: RunLog,
+    *,
+    fps: float = 30,
+    width: int = 640,
+    height: int = 480,
+    camera: str | None = None,
+    fast: bool = True,
+    ghost: bool = True,
+    overlay: bool = True,
+    speed: float = 1.0,
+    start: float | None = None,
+    end: float | None = None,
+):
     """Yield the video's frames, (height, width, 3) uint8, one per frame time (no encoding).
 
     Frame count and times as in :func:`render_log`. The same array is reused for
     every frame: copy it to keep it.
     """
     _check_size(width, height)
-    yield from _render_plan(_plan_of_log(log, fps, speed, start, end), width=width, height=height,
-                            camera=camera, fast=fast, ghost=ghost, overlay=overlay)
+    yield from _render_plan(
+        _plan_of_log(log, fps, speed, start, end),
+        width=width,
+        height=height,
+        camera=camera,
+        fast=fast,
+        ghost=ghost,
+        overlay=overlay,
+    )
 
 
-def _render_plan(plan: _Plan, *, width: int, height: int, camera, fast: bool, ghost: bool,
-                 overlay: bool):
+def _render_plan(plan: _Plan, *, width: int, height: int, camera, fast: bool, ghost: bool, overlay: bool):
     scene = LogScene(plan.meta, width=width, height=height, camera=camera, fast=fast, ghost=ghost)
     try:
         scene.set_start(plan.q0)
@@ -605,19 +653,32 @@ def _render_plan(plan: _Plan, *, width: int, height: int, camera, fast: bool, gh
         for k, f in _frame_values(plan.pieces(), plan.t_frames, plan.have):
             scene.render(f["q"], f.get("q_d"), out=frame)
             if ov is not None:
-                ov.draw(frame, _overlay_lines(scene.plant.name, preset, float(plan.t_frames[k]), f,
-                                              plan.q0, scene.plant.labels))
+                ov.draw(
+                    frame,
+                    _overlay_lines(scene.plant.name, preset, float(plan.t_frames[k]), f, plan.q0, scene.plant.labels),
+                )
             yield frame
     finally:
         scene.close()
 
 
-def _encode(plan: _Plan, out_path, *, fps: float, width: int, height: int, camera, fast: bool,
-            progress: bool, ghost: bool, overlay: bool, t_start: float) -> dict:
+def _encode(
+    plan: _Plan,
+    out_path,
+    *,
+    fps: float,
+    width: int,
+    height: int,
+    camera,
+    fast: bool,
+    progress: bool,
+    ghost: bool,
+    overlay: bool,
+    t_start: float,
+) -> dict:
     out_path = Path(out_path)
     n = len(plan.t_frames)
-    gen = _render_plan(plan, width=width, height=height, camera=camera, fast=fast, ghost=ghost,
-                       overlay=overlay)
+    gen = _render_plan(plan, width=width, height=height, camera=camera, fast=fast, ghost=ghost, overlay=overlay)
     enc = None
     t_render = t_encode = 0.0
     frames = 0
@@ -629,8 +690,7 @@ def _encode(plan: _Plan, out_path, *, fps: float, width: int, height: int, camer
         t_setup = time.perf_counter() - t0
         t_first = time.perf_counter() - t_start
         enc = _Encoder(out_path, width=width, height=height, fps=fps)
-        with tqdm(total=n, unit="frame", desc=f"render {out_path.name}", disable=not progress,
-                  leave=False) as bar:
+        with tqdm(total=n, unit="frame", desc=f"render {out_path.name}", disable=not progress, leave=False) as bar:
             while frame is not None:
                 t1 = time.perf_counter()
                 enc.write(frame)
@@ -674,10 +734,22 @@ def _check_out(out_path) -> Path:
     return out_path
 
 
-def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, height: int = 480,
-               camera: str | None = None, fast: bool = True, progress: bool = True,
-               ghost: bool = True, overlay: bool = True, speed: float = 1.0,
-               start: float | None = None, end: float | None = None) -> dict:
+def render_log(
+    log: RunLog,
+    out_path,
+    *,
+    fps: float = 30,
+    width: int = 640,
+    height: int = 480,
+    camera: str | None = None,
+    fast: bool = True,
+    progress: bool = True,
+    ghost: bool = True,
+    overlay: bool = True,
+    speed: float = 1.0,
+    start: float | None = None,
+    end: float | None = None,
+) -> dict:
     """Render ``log`` to an mp4 at ``out_path``; return timing figures.
 
     The video has ``floor((end - start) / speed * fps) + 1`` frames, frame k at
@@ -704,14 +776,37 @@ def render_log(log: RunLog, out_path, *, fps: float = 30, width: int = 640, heig
     _check_size(width, height)
     plan = _plan_of_log(log, fps, speed, start, end)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    return _encode(plan, out_path, fps=fps, width=width, height=height, camera=camera, fast=fast,
-                   progress=progress, ghost=ghost, overlay=overlay, t_start=t_start)
+    return _encode(
+        plan,
+        out_path,
+        fps=fps,
+        width=width,
+        height=height,
+        camera=camera,
+        fast=fast,
+        progress=progress,
+        ghost=ghost,
+        overlay=overlay,
+        t_start=t_start,
+    )
 
 
-def render_file(log_path, out_path, *, fps: float = 30, width: int = 640, height: int = 480,
-                camera: str | None = None, fast: bool = True, progress: bool = True,
-                ghost: bool = True, overlay: bool = True, speed: float = 1.0,
-                start: float | None = None, end: float | None = None) -> dict:
+def render_file(
+    log_path,
+    out_path,
+    *,
+    fps: float = 30,
+    width: int = 640,
+    height: int = 480,
+    camera: str | None = None,
+    fast: bool = True,
+    progress: bool = True,
+    ghost: bool = True,
+    overlay: bool = True,
+    speed: float = 1.0,
+    start: float | None = None,
+    end: float | None = None,
+) -> dict:
     """:func:`render_log` of the log at ``log_path``, streamed from the file.
 
     Only the frames' window is read (through the log's chunk index), one piece at
@@ -727,14 +822,31 @@ def render_file(log_path, out_path, *, fps: float = 30, width: int = 640, height
     with open_log(log_path) as lf:
         plan = _plan_of_file(lf, fps=fps, speed=speed, start=start, end=end)
         out_path.parent.mkdir(parents=True, exist_ok=True)
-        return _encode(plan, out_path, fps=fps, width=width, height=height, camera=camera,
-                       fast=fast, progress=progress, ghost=ghost, overlay=overlay, t_start=t_start)
+        return _encode(
+            plan,
+            out_path,
+            fps=fps,
+            width=width,
+            height=height,
+            camera=camera,
+            fast=fast,
+            progress=progress,
+            ghost=ghost,
+            overlay=overlay,
+            t_start=t_start,
+        )
 
 
 def _plan_of_file(lf, *, fps: float, speed: float = 1.0, start=None, end=None) -> _Plan:
     """The plan of a video of an open :class:`~umsnn_mj.log.LogFile`, its samples streamed."""
-    meta = RunLog(path=lf.path, topics={}, config=lf.config, status=lf.status,
-                  attachments=dict(lf.attachments), complete=lf.complete)
+    meta = RunLog(
+        path=lf.path,
+        topics={},
+        config=lf.config,
+        status=lf.status,
+        attachments=dict(lf.attachments),
+        complete=lf.complete,
+    )
     have = set(lf.topic_names()) & set(_FRAME_TOPICS)
     span = lf.time_range()
     first = lf.read(["/state"], end=span[0]) if span and "/state" in have else None
@@ -755,18 +867,28 @@ def _plan_of_file(lf, *, fps: float, speed: float = 1.0, start=None, end=None) -
 
 def format_render_stats(stats: dict) -> str:
     """One line for the CLI: frames, wall time and the three rates."""
-    return (f"{stats['path']}: {stats['frames']} frames {stats['width']}x{stats['height']} "
-            f"in {stats['seconds']:.2f} s ({stats['fps']:.0f} fps end to end; render "
-            f"{stats['render_fps']:.0f} fps, encode {stats['encode_fps']:.0f} fps)")
+    return (
+        f"{stats['path']}: {stats['frames']} frames {stats['width']}x{stats['height']} "
+        f"in {stats['seconds']:.2f} s ({stats['fps']:.0f} fps end to end; render "
+        f"{stats['render_fps']:.0f} fps, encode {stats['encode_fps']:.0f} fps)"
+    )
 
 
 # ---------------------------------------------------------------------------
 # a synthetic log (tests, benchmarks) and the benchmark
 # ---------------------------------------------------------------------------
 
-def synthetic_log(plant: str = "manipulator", *, duration: float = 2.0, dt: float = 0.01,
-                  offset=None, decay: float = 1.0, preset: str = "synthetic",
-                  ghost_equals_plant: bool = False) -> RunLog:
+
+def synthetic_log(
+    plant: str = "manipulator",
+    *,
+    duration: float = 2.0,
+    dt: float = 0.01,
+    offset=None,
+    decay: float = 1.0,
+    preset: str = "synthetic",
+    ghost_equals_plant: bool = False,
+) -> RunLog:
     """A RunLog with made-up but plausible arrays on every topic, nothing simulated.
 
     q = q_d + offset * exp(-t / decay): a large initial tracking error (default
@@ -775,10 +897,14 @@ def synthetic_log(plant: str = "manipulator", *, duration: float = 2.0, dt: floa
     """
     t = np.arange(int(round(duration / dt)) + 1) * dt
     motions = {  # plant -> (q_d(t), the default initial error)
-        "manipulator": (lambda: np.stack([0.5 * np.pi * (1 + np.sin(0.1 * t)), 0.4 * np.sin(1.5 * t)], axis=1),
-                        [1.48, -0.6]),
-        "vibro-cart": (lambda: np.stack([np.pi / 3 * np.cos(2 * np.pi * t / 1.1), 0.07 * t / 6.6], axis=1),
-                       [0.6, -0.03]),
+        "manipulator": (
+            lambda: np.stack([0.5 * np.pi * (1 + np.sin(0.1 * t)), 0.4 * np.sin(1.5 * t)], axis=1),
+            [1.48, -0.6],
+        ),
+        "vibro-cart": (
+            lambda: np.stack([np.pi / 3 * np.cos(2 * np.pi * t / 1.1), 0.07 * t / 6.6], axis=1),
+            [0.6, -0.03],
+        ),
     }
     if plant not in motions:
         raise ConfigError(f"unknown plant {plant!r}: allowed {', '.join(motions)}")
@@ -800,23 +926,32 @@ def synthetic_log(plant: str = "manipulator", *, duration: float = 2.0, dt: floa
     topics = {
         "/state": {"t": t, "q": q, "qdot": qdot},
         "/reference": {"t": t, "q_d": q_d, "qdot_d": qdot_d, "qddot_d": qddot_d},
-        "/errors": {"t": t, "q_tilde": q_tilde, "qdot_tilde": qdot - qdot_d,
-                    "delta": (qdot - qdot_d) + 5 * q_tilde},
-        "/control": {"t": t, "tau": tau, "tau_c": 0.8 * tau, "tau_n": 0.2 * tau, "xi": z,
-                     "tau_applied": tau},
-        "/adaptation": {"t": t, "alpha_hat": np.zeros((len(t), n_alpha)), "w_hat_norm": z,
-                        "eta": z, "kappa": z},
+        "/errors": {"t": t, "q_tilde": q_tilde, "qdot_tilde": qdot - qdot_d, "delta": (qdot - qdot_d) + 5 * q_tilde},
+        "/control": {"t": t, "tau": tau, "tau_c": 0.8 * tau, "tau_n": 0.2 * tau, "xi": z, "tau_applied": tau},
+        "/adaptation": {"t": t, "alpha_hat": np.zeros((len(t), n_alpha)), "w_hat_norm": z, "eta": z, "kappa": z},
         "/nn": {"t": t, "chi": chi, "chi_hat": chi_hat},
-        "/disturbance": {"t": t, "matched": 0.2 * np.sin(t), "mismatched": 0.2 * np.sin(t),
-                         "push": np.zeros((len(t), 2))},
+        "/disturbance": {
+            "t": t,
+            "matched": 0.2 * np.sin(t),
+            "mismatched": 0.2 * np.sin(t),
+            "push": np.zeros((len(t), 2)),
+        },
     }
-    return RunLog(path=f"<synthetic {plant}>", topics=topics,
-                  config={"plant": plant, "preset": preset, "duration": duration})
+    return RunLog(
+        path=f"<synthetic {plant}>", topics=topics, config={"plant": plant, "preset": preset, "duration": duration}
+    )
 
 
-def bench_render(*, sizes=((320, 240), (640, 480), (1280, 720)), fast=(True, False),
-                 plant: str = "manipulator", seconds: float = 6.0, fps: float = 30,
-                 out_dir=None, echo: bool = True) -> list[dict]:
+def bench_render(
+    *,
+    sizes=((320, 240), (640, 480), (1280, 720)),
+    fast=(True, False),
+    plant: str = "manipulator",
+    seconds: float = 6.0,
+    fps: float = 30,
+    out_dir=None,
+    echo: bool = True,
+) -> list[dict]:
     """Measure frames per second for rendering alone, encoding alone and both end to end.
 
     For each size and visual setting: render ``floor(seconds * fps) + 1`` frames of a
@@ -849,13 +984,20 @@ def bench_render(*, sizes=((320, 240), (640, 480), (1280, 720)), fast=(True, Fal
                 enc.finish()
                 t_e = time.perf_counter() - t0
                 stats = render_log(log, path, fps=fps, width=w, height=h, fast=f, progress=False)
-                rows.append({"width": w, "height": h, "fast": f, "frames": n,
-                             "render_fps": n / t_r, "encode_fps": n / t_e,
-                             "end_to_end_fps": stats["fps"],
-                             "steady_fps": (stats["frames"] - 1)
-                             / max(stats["seconds"] - stats["setup_seconds"], 1e-9),
-                             "setup_seconds": stats["setup_seconds"],
-                             "ms_per_frame_render": 1e3 * t_r / n})
+                rows.append(
+                    {
+                        "width": w,
+                        "height": h,
+                        "fast": f,
+                        "frames": n,
+                        "render_fps": n / t_r,
+                        "encode_fps": n / t_e,
+                        "end_to_end_fps": stats["fps"],
+                        "steady_fps": (stats["frames"] - 1) / max(stats["seconds"] - stats["setup_seconds"], 1e-9),
+                        "setup_seconds": stats["setup_seconds"],
+                        "ms_per_frame_render": 1e3 * t_r / n,
+                    }
+                )
     if echo:
         print(format_bench(rows))
     return rows
@@ -863,13 +1005,16 @@ def bench_render(*, sizes=((320, 240), (640, 480), (1280, 720)), fast=(True, Fal
 
 def format_bench(rows: list[dict]) -> str:
     """The rows of :func:`bench_render` as a text table (end to end: with / without setup)."""
-    head = (f"{'size':>10} {'visuals':>7} {'render fps':>10} {'ms/frame':>8} {'encode fps':>10} "
-            f"{'end-to-end fps':>14} {'steady fps':>10} {'setup s':>7}")
+    head = (
+        f"{'size':>10} {'visuals':>7} {'render fps':>10} {'ms/frame':>8} {'encode fps':>10} "
+        f"{'end-to-end fps':>14} {'steady fps':>10} {'setup s':>7}"
+    )
     out = [head]
     for r in rows:
-        out.append(f"{r['width']:>4}x{r['height']:<5} {'fast' if r['fast'] else 'full':>7} "
-                   f"{r['render_fps']:>10.0f} {r['ms_per_frame_render']:>8.2f} "
-                   f"{r['encode_fps']:>10.0f} {r['end_to_end_fps']:>14.0f} "
-                   f"{r['steady_fps']:>10.0f} {r['setup_seconds']:>7.2f}")
+        out.append(
+            f"{r['width']:>4}x{r['height']:<5} {'fast' if r['fast'] else 'full':>7} "
+            f"{r['render_fps']:>10.0f} {r['ms_per_frame_render']:>8.2f} "
+            f"{r['encode_fps']:>10.0f} {r['end_to_end_fps']:>14.0f} "
+            f"{r['steady_fps']:>10.0f} {r['setup_seconds']:>7.2f}"
+        )
     return "\n".join(out)
-
