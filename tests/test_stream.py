@@ -215,7 +215,7 @@ def test_a_long_run_stopped_keeps_every_simulated_second(tmp_path):
         buf = ""
         while ch := p.stderr.read(1):
             buf += ch
-            if re.search(r"\b[2-9]\d\.\dk/|\b\d{3}k/", buf):
+            if re.search(r"\b[2-9]\d(\.\d)?k/|\b\d{3}(\.\d)?k/|\b\d+(\.\d+)?M/", buf):  # >= 20k steps
                 seen.set()
         text.append(buf)
 

@@ -457,10 +457,7 @@ def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
     for r in rows:
         w.writerow({k: _cell(r.get(k)) for k in cols})
     _write_atomic(out / "results.csv", buf.getvalue().encode())
-    if parquet:
-        _write_parquet(out, cols, rows)
-    else:
-        (out / "results.parquet").unlink(missing_ok=True)
+    (out / "results.parquet").unlink(missing_ok=True)  # it no longer matches the table
     keys = {j["key"] for j in man["jobs"]}
     done = {r["key"] for r in rows}
     status = {
@@ -471,7 +468,9 @@ def consolidate(out: str | Path, *, parquet: bool = True) -> dict:
         "diverged": sum(bool(r["diverged"]) for r in rows),
         "complete": len(rows) == len(man["jobs"]),
     }
-    _write_json(out / "status.json", status)
+    _write_json(out / "status.json", status)  # before the parquet copy: a stop while it is
+    if parquet:  # written (a signal at the sweep's very end) still leaves table and status
+        _write_parquet(out, cols, rows)
     return status
 
 
