@@ -82,6 +82,7 @@ def test_bad_input_one_line_nonzero(argv, code, needle, capsys, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_views_refuse_bad_logs_in_one_line(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "manipulator", "--duration", "2", "--out", str(out), "--no-progress"]) == 0
@@ -106,6 +107,7 @@ def test_views_refuse_bad_logs_in_one_line(tmp_path, capsys):
     assert main(["plot", str(cut), "-o", str(tmp_path / "f"), "--allow-partial"]) == 0
 
 
+@pytest.mark.slow
 def test_run_with_video(tmp_path):
     import imageio.v3 as iio
 

@@ -47,6 +47,7 @@ def test_random_states_detect_a_wrong_model(monkeypatch):
     assert {r["check"] for r in _failed(res)} >= {"mass matrix", "forward accel"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", list(PLANTS))
 def test_trajectories_pass(plant):
     res = cc.check_trajectories(plant, duration=1.6, dts=(2e-2, 1e-2, 5e-3, 2.5e-3))
@@ -87,6 +88,7 @@ def test_stick_slip_integrator_sticks_and_matches_plain_ode():
     np.testing.assert_allclose(free, sol.y.T, atol=1e-10)  # both integrate to ~1e-12
 
 
+@pytest.mark.slow
 def test_cart_friction_pass():
     settings = cc.CART_SETTINGS[:1] + cc.CART_SETTINGS[-1:]  # the two checked ones
     res = cc.check_cart_friction(duration=3.0, settings=settings)
@@ -173,6 +175,7 @@ def test_tolerance_exceeded_raises_one_line(monkeypatch, capsys):
 # --- the command line --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_crosscheck_manipulator_writes_json(tmp_path, capsys):
     out = tmp_path / "out.json"
     assert main(["crosscheck", "manipulator", "--json", str(out)]) == 0

@@ -233,6 +233,7 @@ def test_force_overwrites_and_help_says_so(tmp_path, capsys):
 # --- folders that are not the study's --------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sweep_never_writes_into_a_users_folder_or_another_specs(tmp_path, capsys):
     user = tmp_path / "mine"
     user.mkdir()
@@ -254,6 +255,7 @@ def test_sweep_never_writes_into_a_users_folder_or_another_specs(tmp_path, capsy
     assert rc == 0 and len(_rows(out)) == 2
 
 
+@pytest.mark.slow
 def test_results_have_each_column_once(tmp_path):
     spec = parse_spec(
         {
@@ -371,6 +373,7 @@ def test_a_live_lock_is_respected(tmp_path):
 # --- full and read-only file systems ---------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_full_disk_while_writing_rows(tmp_path):
     disk = tmp_path / "disk"
     if not _mount(disk, "size=1m"):
@@ -549,6 +552,7 @@ def _stop_sweep_and_resume(tmp_path, sig, rng):
     assert json.loads((out / "status.json").read_text())["complete"] is True
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
 def test_sweep_stopped_at_a_random_point_resumes(tmp_path, sig):
     _stop_sweep_and_resume(tmp_path, sig, random.Random())
@@ -560,6 +564,7 @@ def test_sweep_stopped_by_other_signals_resumes(tmp_path, sig):
     _stop_sweep_and_resume(tmp_path, sig, random.Random())
 
 
+@pytest.mark.slow
 def test_rerun_killed_keeps_the_previous_table(tmp_path):
     """A complete sweep, extended by more rows and killed: the earlier results.csv and
     status.json stay as they were until a new one replaces them."""

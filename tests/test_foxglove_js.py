@@ -28,6 +28,7 @@ def node_reader(tmp_path_factory):
     return npm_folder(tmp_path_factory.mktemp("mcapjs"), PACKAGES, [JS])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_foxglove_reader_decodes_every_topic_of_a_default_log(node_reader, plant, tmp_path):
     from umsnn_mj.log import read_log

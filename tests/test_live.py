@@ -190,6 +190,7 @@ def test_only_loopback_and_sane_settings():
             LiveServer(port=a.port)
 
 
+@pytest.mark.slow
 def test_a_live_run_streams_and_logs_what_a_plain_run_logs(tmp_path):
     """``run --live --realtime`` as the CLI wires it: the run's own samples reach a subscribed
     client, and the MCAP log is the same file, byte for byte, as without --live."""

@@ -30,6 +30,7 @@ def node_client(tmp_path_factory):
     return npm_folder(tmp_path_factory.mktemp("wsjs"), PACKAGES, [JS])
 
 
+@pytest.mark.slow
 def test_foxglove_ws_protocol_client_decodes_state_from_a_live_run(node_client, tmp_path):
     from umsnn_mj.log import read_log
 

@@ -16,6 +16,7 @@ def report(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_report_written_with_figures(report):
     text = (report / "REPORT.md").read_text()
     assert "| claim (paper) |" in text and "Quick mode" in text
@@ -46,6 +47,7 @@ def test_report_numbers_come_from_the_logs(report):
     assert lit["diverged"] and f"diverged at {_f(lit['t_diverged'], ' s')}" in text
 
 
+@pytest.mark.slow
 def test_report_reuses_finished_runs(report, capsys):
     before = {p: p.stat().st_mtime_ns for p in report.glob("*/log.mcap")}
     assert main(["report", "--out", str(report), "--quick", "--no-progress"]) == 0

@@ -67,6 +67,7 @@ def test_unknown_law_is_one_line():
         rb.build_spec("manipulator", ["paper", "lqr"], out="x")
 
 
+@pytest.mark.slow
 def test_a_tiny_scorecard_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "rob"
     assert (

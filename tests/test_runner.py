@@ -25,6 +25,7 @@ def test_manipulator_default_tracks_60s():
     assert -20 < m["tau_min"] and m["tau_max"] < 50  # the paper's torque envelope
 
 
+@pytest.mark.slow
 def test_cart_default_travels_7_cm_in_one_cycle():
     """The paper's cart: 7 cm +- 15 % in the paper's 6.6 s cycle, x_d within 3 % of the cart, tracking."""
     r = simulate(get_preset("vibro-cart"), keep=True)
@@ -120,6 +121,7 @@ def test_unknown_preset():
         get_preset("manipulator", "nope")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["manipulator", "vibro-cart"])
 def test_dm_control_path_matches_runner(plant):
     cfg = short(plant, duration=0.2)
@@ -173,6 +175,7 @@ def test_nothing_in_the_law_steers_q2():
             assert not r.diverged and max(abs(r.metrics["tau_min"]), abs(r.metrics["tau_max"])) < 60
 
 
+@pytest.mark.slow
 def test_the_long_horizon_switches_leave_the_first_minute_alone():
     """The default's tau_n saturation and wrapped q2 error act only once q2 has left q2d: over
     60 s the run is the printed law's (only the arithmetic of tau_n's formula differs)."""

@@ -129,6 +129,7 @@ class _Ref:
         return th[0], d[0], dd[0]
 
 
+@pytest.mark.slow
 def test_matches_an_event_based_oracle_with_order_two():
     """The default cycle (forward slide, reversal, backward slide, stop): against event-based
     DOP853 the error falls as h^2 (forcing linear within a step): measured 5.8e-8 relative at

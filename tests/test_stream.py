@@ -94,6 +94,7 @@ def test_chunk_boundaries_change_nothing(monkeypatch, fast):
         ("vibro-cart", "paper-literal"),
     ],
 )
+@pytest.mark.slow
 def test_online_metrics_equal_offline(plant, preset):
     cfg = get_preset(plant, preset)
     r = simulate(cfg, keep=True)
@@ -172,6 +173,7 @@ def _cli(*args, **kw):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGHUP, 129)])
 def test_signal_stops_cleanly_with_valid_log(tmp_path, sig, code):
     out = tmp_path / "run"
@@ -202,6 +204,7 @@ def test_signal_stops_cleanly_with_valid_log(tmp_path, sig, code):
     assert metrics == st["metrics"] and metrics["n_steps"] == n
 
 
+@pytest.mark.slow
 def test_a_long_run_stopped_keeps_every_simulated_second(tmp_path):
     """--duration 1e7 at 1 Hz (the rate that fits a disk): stopped, it holds every second."""
     import re
@@ -310,6 +313,7 @@ def test_a_log_larger_than_the_disk_is_refused_with_the_estimate(tmp_path, capsy
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_file_size_limit_stops_cleanly_with_data_so_far(tmp_path):
     """RLIMIT_FSIZE (ulimit -f) of 4 MB against a 60 s full-rate log (~25 MB)."""
     limit = 4 * 1024 * 1024
@@ -354,6 +358,7 @@ def _tmpfs(path, size: str) -> bool:
     return r.returncode == 0
 
 
+@pytest.mark.slow
 def test_full_disk_stops_cleanly_with_data_so_far(tmp_path):
     """A real full disk: a small tmpfs that a filler file fills while the run is going."""
     disk = tmp_path / "disk"

@@ -52,6 +52,7 @@ def local(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_gain_grid_rows(local):
     spec, results, stats = local["gain_grid.toml"]
     rows = _rows(results)
@@ -98,6 +99,7 @@ def test_monte_carlo_draws(local):
     assert [j.key for j in more[:MC_N]] == [r["key"] for r in rows[:MC_N]]
 
 
+@pytest.mark.slow
 def test_ray_gives_identical_rows(local, tmp_path):
     ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'umsnn-mj[ray]')")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -119,6 +121,7 @@ def test_rerun_skips_finished_rows(local):
     assert _rows(results) == before  # wall times too: the rows were not rerun
 
 
+@pytest.mark.slow
 def test_unfinished_or_corrupt_row_is_rerun(tmp_path):
     spec = parse_spec(
         {"plant": "manipulator", "duration": 0.2, "out": str(tmp_path), "grid": {"controller.K1": [1.0, 2.0, 3.0]}},
@@ -161,6 +164,7 @@ if __name__ == "__main__":
 """
 
 
+@pytest.mark.slow
 def test_kill_midway_then_rerun_completes_once(tmp_path):
     script = tmp_path / "sweep_job.py"
     script.write_text(textwrap.dedent(KILL_SCRIPT))
@@ -308,6 +312,7 @@ def test_schema_example_in_docstring_parses():
     assert 0 <= mc["model_error_pct.c1"] <= 50 and isinstance(mc["model_error_pct.c1"], float)
 
 
+@pytest.mark.slow
 def test_summarize_writes_figures_and_table(local, capsys):
     spec, results, _ = local["gain_grid.toml"]
     files = summarize(results.parent)
@@ -325,6 +330,7 @@ def test_summarize_writes_figures_and_table(local, capsys):
     assert "worst max_q2" in (results.parent / "summary" / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_cli_functions(tmp_path, capsys):
     spec = tmp_path / "s.toml"
     spec.write_text(

@@ -105,6 +105,7 @@ def test_manipulator_mp4_decodes_to_expected_frames_not_blank(tmp_path):
         assert stats[key] > 0
 
 
+@pytest.mark.slow
 @needs_gl
 def test_ghost_differs_from_plant_when_tracking_error_is_large(tmp_path):
     big = synthetic_log("manipulator", duration=2.0, offset=[1.48, -0.6], decay=100.0)
@@ -230,6 +231,7 @@ def _png_ok(path) -> bool:
         ("vibro-cart", ["fig09_tracking", "fig10_tracking_error", "fig11_cart_position", "fig12_torque"]),
     ],
 )
+@pytest.mark.slow
 def test_figures_for_each_plant(tmp_path, plant, stems):
     log = synthetic_log(plant, duration=3.0, preset="default")
     paths = plot_logs([log], tmp_path, formats=("png", "pdf"))
@@ -242,6 +244,7 @@ def test_figures_for_each_plant(tmp_path, plant, stems):
             assert p.read_bytes().startswith(b"%PDF")
 
 
+@pytest.mark.slow
 def test_figures_overlay_two_logs(tmp_path):
     a = synthetic_log("manipulator", duration=3.0, preset="paper-literal")
     b = synthetic_log("manipulator", duration=3.0, preset="default", offset=[0.3, 0.1])
@@ -291,6 +294,7 @@ def _write_mcap(path, log):
     return writer_mod.read_log(path)
 
 
+@pytest.mark.slow
 @needs_gl
 def test_render_and_plot_from_mcap_file(tmp_path):
     from umsnn_mj.viz import plot_files, render_file
