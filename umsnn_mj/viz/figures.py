@@ -220,9 +220,9 @@ def _labels(logs: Sequence[RunLog], labels: Sequence[str] | None) -> list[str]:
         if len(labels) != len(logs):
             raise ConfigError(f"labels: {len(labels)} given for {len(logs)} logs")
         return labels
-    out = [
-        str(log.config.get("preset") or Path(str(log.path)).parent.name or f"run {i + 1}") for i, log in enumerate(logs)
-    ]
+    from umsnn_mj.viz.video import run_label
+
+    out = [run_label(log.config) or Path(str(log.path)).parent.name or f"run {i + 1}" for i, log in enumerate(logs)]
     for i, lab in enumerate(out):  # make repeated presets distinguishable
         if out.count(lab) > 1:
             out[i] = f"{lab} #{out[: i + 1].count(lab)}"
@@ -441,7 +441,7 @@ def _draw(spec: FigureSpec, curves: Sequence[dict], labels: list[str], plant: st
             ax.legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("time (s)")
     who = labels[0] if single else " vs ".join(labels)
-    fig.suptitle(f"Fig. {spec.number}  {spec.title}\n{plant}, preset: {who}", fontsize="medium")
+    fig.suptitle(f"Fig. {spec.number}  {spec.title}\n{plant}: {who}", fontsize="medium")
     return fig if drawn else None
 
 

@@ -565,6 +565,14 @@ def _frame_values(pieces, t_frames: np.ndarray, have: set[str]):
             yield k + i, {key: v[i] for key, v in vals.items()}
 
 
+def run_label(config: dict) -> str:
+    """'<preset>' for the paper's law, '<preset>, law <name>' for any other (a law file's class)."""
+    preset, law = str(config.get("preset", "")), str(config.get("law", "adaptive-nn"))
+    if law == "adaptive-nn":
+        return preset
+    return f"{preset}, law {law.rsplit(':', 1)[-1] if ':' in law else law}"
+
+
 def _overlay_lines(
     plant_name: str, preset: str, t: float, f: dict, q0: np.ndarray, labels: tuple[str, str]
 ) -> list[str]:
@@ -648,7 +656,7 @@ def _render_plan(plan: _Plan, *, width: int, height: int, camera, fast: bool, gh
     try:
         scene.set_start(plan.q0)
         ov = _Overlay(width, height) if overlay else None
-        preset = str(plan.meta.config.get("preset", ""))
+        preset = run_label(plan.meta.config)
         frame = np.empty((height, width, 3), np.uint8)
         for k, f in _frame_values(plan.pieces(), plan.t_frames, plan.have):
             scene.render(f["q"], f.get("q_d"), out=frame)
