@@ -58,8 +58,7 @@ class SlidingMode(umsnn_mj.Controller):
         s = de + p.lam * e
         sat = max(-1.0, min(1.0, s / p.phi))
         v = ref.qddot_d[0] - p.lam * de - p.k * sat
-        D = self.plant.mass_matrix(q)
-        h = self.plant.bias(q, qdot)
+        D, h = self.plant.terms(q, qdot)  # the nominal D(q) and h = C qdot + G + K q + F(qdot)
         self._s = s
         return float((D[0, 0] - D[0, 1] * D[1, 0] / D[1, 1]) * v + h[0] - D[0, 1] * h[1] / D[1, 1])
 

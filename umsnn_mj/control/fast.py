@@ -287,6 +287,18 @@ MJ_STEP = _mj_step_cfunc()
 
 
 @numba.njit(cache=True, nogil=True)
+def checked_measure(k, qpos, qvel, qadr, vadr, prow, pg, mbuf, ytrue, y, state_max):
+    """:func:`check_state` of the state the previous step's physics left (from step 1 on), then
+    :func:`measure`; for a control step whose law runs in Python (one call instead of two)."""
+    if k > 0:
+        code = check_state(qpos, qvel, qadr, vadr, state_max)
+        if code != OK:
+            return code
+    measure(k, qpos, qvel, qadr, vadr, prow, pg, mbuf, ytrue, y)
+    return OK
+
+
+@numba.njit(cache=True, nogil=True)
 def apply_command(k, u, prow, pg, tbuf, lag, ctrl, act, qfrc, vadr, td0, td1):
     """The actuation half of a control step whose law ran in Python (as in run_chunk): the
     applied torque for the command u into ctrl, -tau_d and the pushes into qfrc_applied.

@@ -499,7 +499,7 @@ class Simulation:
         qpos, qvel, ctrl_arr, qfrc = data.qpos, data.qvel, data.ctrl, data.qfrc_applied
         qadr64, vadr64, act, n_sub, tau_max = self._qadr64, self._vadr64, self.act, sim.control_every, sim.tau_max
         pg, mbuf, tbuf, lag = self._pgains, pt.mbuf, pt.tbuf, pt.lag
-        measure, apply, check, OK = fk.measure, fk.apply_command, fk.check_state, fk.OK
+        measure, apply, OK = fk.checked_measure, fk.apply_command, fk.OK
         warn, bad, state_max, mj_step = data.warning.number, self.bad_qacc, sim.state_max, mujoco.mj_step
         for k in range(k0, k1):
             j = k - k0
@@ -508,9 +508,11 @@ class Simulation:
             # the plant's state into /state, what the law sees into /errors (the reference is
             # subtracted per chunk, unless the law fills /errors itself)
             y = r[c_qt : c_qt + 4]
-            measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, r[c_q : c_q + 4], y)
+            if measure(k, qpos, qvel, qadr64, vadr64, prow, pg, mbuf, r[c_q : c_q + 4], y, state_max) != OK:
+                t = (k - 1) * dt_c  # the state the previous step's physics left
+                return k, _state_reason(0, qpos, qvel, sim, t, dt_c), t + dt_c
             q, qd = y[0:2].copy(), y[2:4].copy()
-            tau = step(k * dt_c, q, qd, Reference(ref[j].copy()))
+            tau = step(k * dt_c, q, qd, Reference(ref[j]))  # a view: valid during the call
             if type(tau) is not float:
                 tau = _torque(tau, ctrl)
             r[c_tau] = tau
@@ -527,9 +529,11 @@ class Simulation:
             r[c_app] = apply(k, tau, prow, pg, tbuf, lag, ctrl_arr, act, qfrc, vadr64, r[c_dist], r[c_dist + 1])
             for _ in range(n_sub):
                 mj_step(model, data)
-            if warn[bad] > 0 or check(qpos, qvel, qadr64, vadr64, state_max) != OK:
+            if warn[bad] > 0:
                 t = k * dt_c
                 return k + 1, _state_reason(warn[bad], qpos, qvel, sim, t, dt_c), t + dt_c
+        if k1 == self.n:
+            return self._final_state(k1)
         return k1, "", None
 
     def _fill_defaults(self, rows) -> None:
