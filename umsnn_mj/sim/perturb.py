@@ -43,15 +43,6 @@ _STREAMS = {"q": 1, "qd": 2, "tau": 3, "push0": 4, "push1": 5}
 _SPAN = 4.0  # pulse widths: a pulse is cut off beyond m +- 4 w (exp(-8) = 3e-4 of its peak)
 
 
-def clip(x: float, lo: float, hi: float) -> float:
-    """x limited to [lo, hi]; NaN stays NaN (the compiled loop does the same comparisons)."""
-    if x < lo:
-        x = lo
-    if x > hi:
-        x = hi
-    return x
-
-
 def ctrl_clamp(model, act: int) -> tuple[float, float]:
     """The actuator's ctrlrange as MuJoCo applies it ((-inf, inf) when not ctrllimited)."""
     import mujoco
@@ -63,9 +54,10 @@ def ctrl_clamp(model, act: int) -> tuple[float, float]:
 
 
 class Perturbations:
-    """The channels of one run: per chunk, :meth:`rows` gives its noise and pushes; the
-    readable loop calls :meth:`measure` and :meth:`actuate` per step; the compiled loop
-    gets :meth:`gains` and the state arrays (``mbuf``, ``tbuf``, ``lag``) and does the same."""
+    """The channels of one run: per chunk, :meth:`rows` gives its noise and pushes; both loops
+    get :meth:`gains` and the state arrays (``mbuf``, ``tbuf``, ``lag``) and call the compiled
+    :func:`umsnn_mj.control.fast.measure` and :func:`~umsnn_mj.control.fast.actuate` per step
+    (the equations of the module docstring, written once)."""
 
     def __init__(self, cfg, dt: float, *, clamp=(-math.inf, math.inf)):
         p = cfg.perturb
@@ -142,34 +134,10 @@ class Perturbations:
         self._pulses[j] = [(m, a) for m, a in self._pulses[j] if m + span >= t1]  # may still act
         return out
 
-    # --- the readable loop -----------------------------------------------------------------
-    def measure(self, k: int, q, qd, row) -> tuple[np.ndarray, np.ndarray]:
-        """What the law sees at step k, from the true q, qdot and the step's noise row."""
-        y = np.concatenate((q, qd))
-        if self.noise_q:
-            y[0:2] = y[0:2] + row[P_NQ : P_NQ + 2]
-        if self.noise_qd:
-            y[2:4] = y[2:4] + row[P_NQD : P_NQD + 2]
-        d = self.p.meas_delay
-        if d > 0:
-            size = d + 1
-            self.mbuf[k % size] = y
-            y = self.mbuf[(k - d) % size if k >= d else 0].copy()
-        return y[0:2], y[2:4]
-
+    # --- one step, from Python -----------------------------------------------------------
     def actuate(self, k: int, u: float, row) -> float:
-        """The torque applied at step k for the law's command u."""
-        p = self.p
-        c = u
-        if p.tau_delay > 0:
-            size = p.tau_delay + 1
-            self.tbuf[k % size] = u
-            c = self.tbuf[(k - p.tau_delay) % size] if k >= p.tau_delay else 0.0
-        if p.tau_lag > 0.0:
-            c = self.lag[0] + self.a_lag * (c - self.lag[0])
-            self.lag[0] = c
-        if p.tau_limit > 0.0:
-            c = clip(c, -p.tau_limit, p.tau_limit)
-        if self.noise_tau:
-            c = c + row[P_NTAU]
-        return clip(c, self.clamp[0], self.clamp[1])
+        """The torque applied at step k for the law's command u: the compiled loop's own
+        :func:`umsnn_mj.control.fast.actuate` (delay, lag, limit, noise, ctrlrange)."""
+        from umsnn_mj.control import fast
+
+        return float(fast.actuate(k, float(u), np.asarray(row, dtype=float), self.gains(), self.tbuf, self.lag))
