@@ -110,33 +110,26 @@ def describe(cfg: RunConfig) -> list[dict]:
 
     spec = resolve_law(cfg.law)
     if spec.section == "law_params" and spec.cls.Params is not None:  # the law's own: law.<field>
-        obj = spec.params(cfg)
-        hints, comments = _hints(spec.cls.Params), field_comments(spec.cls.Params)
-        for f in dataclasses.fields(spec.cls.Params):
-            rows.append(
-                {
-                    "key": f"law.{f.name}",
-                    "value": _fmt(getattr(obj, f.name)),
-                    "default": _fmt(_default(f)),
-                    "allowed": allowed(hints[f.name]),
-                    "description": comments.get(f.name, ""),
-                }
-            )
+        rows += _section_rows("law", spec.params(cfg))
     for name, obj in sections.items():
-        cls = type(obj)
-        hints = _hints(cls)
-        comments = field_comments(cls)
-        for f in dataclasses.fields(cls):
-            rows.append(
-                {
-                    "key": f"{name}.{f.name}",
-                    "value": _fmt(getattr(obj, f.name)),
-                    "default": _fmt(_default(f)),
-                    "allowed": allowed(hints[f.name]),
-                    "description": comments.get(f.name, ""),
-                }
-            )
+        rows += _section_rows(name, obj)
     return rows
+
+
+def _section_rows(prefix: str, obj) -> list[dict]:
+    """One row per field of the dataclass ``obj``, keyed ``<prefix>.<field>``."""
+    cls = type(obj)
+    hints, comments = _hints(cls), field_comments(cls)
+    return [
+        {
+            "key": f"{prefix}.{f.name}",
+            "value": _fmt(getattr(obj, f.name)),
+            "default": _fmt(_default(f)),
+            "allowed": allowed(hints[f.name]),
+            "description": comments.get(f.name, ""),
+        }
+        for f in dataclasses.fields(cls)
+    ]
 
 
 def config_cli(*, plant: str, preset: str, overrides, as_json: bool = False) -> int:

@@ -442,6 +442,24 @@ def _arm_acc(q1d, q1d_dot, q1d_ddot, q2d, q2d_dot, t, a2, a3, grav, fv2, c2, a2d
     return -rest / a3
 
 
+def eq51_constants(p: arm.ManipulatorParams, c: ManipulatorReferenceConfig) -> tuple:
+    """The constants of eq 51 as passive_reference_accel computes them, in the order the compiled
+    integrators take them: a2, a3, in-plane gravity term, fv2, c2, a2 (disturbance), its frequency,
+    the friction law's code, its width, the disturbance switch."""
+    return (
+        p.m2 * p.lc2 * p.l1,
+        p.I2 + p.m2 * p.lc2**2,
+        p.m2 * p.lc2 * p.g_eff,
+        p.fv2,
+        p.c2,
+        p.a2,
+        p.dist_freq,
+        c.friction_code,
+        float(c.q2d_friction_eps),
+        bool(c.q2d_disturbance),
+    )
+
+
 class ReferenceStream:
     """The reference of one run, row k at t = k dt, produced in order, chunk by chunk.
 
@@ -489,20 +507,7 @@ class ManipulatorReferenceStream(ReferenceStream):
     def __init__(self, dt, q0, c: ManipulatorReferenceConfig, nominal: arm.ManipulatorParams, **kw):
         super().__init__(dt, **kw)
         self.q0, self.c, self.p = q0, c, nominal
-        p = nominal
-        # constants of passive_reference_accel, computed as it computes them
-        self._k = (
-            p.m2 * p.lc2 * p.l1,
-            p.I2 + p.m2 * p.lc2**2,
-            p.m2 * p.lc2 * p.g_eff,
-            p.fv2,
-            p.c2,
-            p.a2,
-            p.dist_freq,
-            c.friction_code,
-            float(c.q2d_friction_eps),
-            bool(c.q2d_disturbance),
-        )
+        self._k = eq51_constants(nominal, c)
         self._xv = np.array([float(q0[1]) - c.q2d0_offset, 0.0])
 
     def _rows(self, k0, n):

@@ -214,14 +214,6 @@ def _torque_reason(tau: float, sim, t: float) -> str:
     return f"|tau| = {abs(tau):.3g} N m exceeded sim.tau_max = {sim.tau_max:g} at t = {t:.4f} s"
 
 
-def _state_bad(data, qadr, vadr, sim, bad_qacc) -> bool:
-    return bool(
-        data.warning[bad_qacc].number > 0
-        or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
-        or max(np.abs(data.qpos[qadr]).max(), np.abs(data.qvel[vadr]).max()) > sim.state_max
-    )
-
-
 class Simulation:
     """One closed-loop run of ``cfg``, stepped chunk by chunk (see the module docstring).
 
@@ -240,8 +232,11 @@ class Simulation:
         self.cfg, self.sim, self.plant = cfg, cfg.sim, plant
         self.model = model if model is not None else build_model(cfg)
         self.data = mujoco.MjData(self.model)
-        self.qadr, self.vadr = plant.addresses(self.model)
-        self.act = plant.actuator_id(self.model)
+        # the per-step plumbing the environment steps through too: addresses, actuator, channels
+        self.io = io = PlantIO(cfg, self.model)
+        self.qadr, self.vadr, self.act = io.qadr, io.vadr, io.act
+        self._qadr64, self._vadr64 = io.qadr64, io.vadr64
+        self.perturb, self._pgains = io.perturb, io.pg
         self.data.qpos[self.qadr] = cfg.q0
         self.data.qvel[self.vadr] = cfg.qd0
         mujoco.mj_forward(self.model, self.data)
@@ -271,10 +266,7 @@ class Simulation:
         self.k = 0  # control steps done
         self.reason, self.t_diverged = "", None
         self.bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-        self.perturb = Perturbations(cfg, self.dt_c, clamp=ctrl_clamp(self.model, self.act))
         self.pbuf = np.zeros((len(self.buf), P_WIDTH))  # the chunk's noise and pushes
-        self._pgains = self.perturb.gains()
-        self._qadr64, self._vadr64 = self.qadr.astype(np.int64), self.vadr.astype(np.int64)
         self._ptrue = fk.pack_plant(plant.code, cfg.true_params())
         self.loop_seconds = 0.0
         self.first_step_wall: float | None = None  # time.time() when the first chunk began
@@ -432,8 +424,12 @@ class Simulation:
         return k_new, _state_reason(int(code == fk.BAD_QACC), data.qpos, data.qvel, sim, t, dt_c), t + dt_c
 
     def _final_state(self, n: int):
-        """The state left by the last step's physics."""
-        if _state_bad(self.data, self.qadr, self.vadr, self.sim, self.bad_qacc):
+        """The state left by the last step's physics (the compiled loop's own check)."""
+        d, fk = self.data, self._fk
+        bad = d.warning[self.bad_qacc].number > 0 or (
+            fk.check_state(d.qpos, d.qvel, self._qadr64, self._vadr64, self.sim.state_max) != fk.OK
+        )
+        if bad:
             t = (n - 1) * self.dt_c
             return (
                 n,

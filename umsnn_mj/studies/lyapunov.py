@@ -54,7 +54,7 @@ import numba
 import numpy as np
 
 from umsnn_mj.sim.config import RunConfig, apply_overrides
-from umsnn_mj.sim.reference import _q1d
+from umsnn_mj.sim.reference import _q1d, eq51_constants
 
 TAU_LIMIT = 60.0  # N m, the long-horizon torque bound (the paper's Fig. 5 shows [-20, 50])
 
@@ -108,20 +108,8 @@ class ZeroDynamics:
         self.drive = np.ascontiguousarray(np.column_stack(_q1d(t, cfg.q0[0], c)))
         h = np.diff(t)
         self.mid = np.ascontiguousarray(np.column_stack(_q1d(t[:-1] + 0.5 * h, cfg.q0[0], c)))
-        self.pp = np.array(
-            [
-                p.m2 * p.lc2 * p.l1,
-                p.I2 + p.m2 * p.lc2**2,
-                p.m2 * p.lc2 * p.g_eff,
-                p.fv2,
-                p.c2,
-                p.a2,
-                p.dist_freq,
-                float(c.friction_code),
-                float(c.q2d_disturbance),
-                float(c.q2d_friction_eps),
-            ]
-        )
+        k = eq51_constants(p, c)  # the reference's own constants; here the switch before the width
+        self.pp = np.array([*k[:8], float(k[9]), k[8]])
 
     def advance(self, k0: int, k1: int, X, V) -> None:
         _rk4(k0, k1, self.dt, X, V, self.drive, self.mid, self.pp)
